@@ -1,0 +1,107 @@
+"""The ``dmmgan`` command line: a thin layer over the library."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from dmmgan.data import DataError, load_archive
+from dmmgan.protocols import PROTOCOLS, get_protocol
+from dmmgan.windows import SPLITS, make_windows
+
+
+def _data_info(args: argparse.Namespace) -> None:
+    archive = load_archive(args.path)
+    print(f"archive:   {archive.source}")
+    print(f"skeleton:  {archive.skeleton.name} ({archive.skeleton.num_joints} joints)")
+    print(f"frames:    {archive.num_frames:,} at {archive.fps:g} Hz "
+          f"({archive.num_frames / archive.fps / 60:.1f} minutes) in {len(archive.sequences)} sequences")
+    print(f"subjects:  {', '.join(archive.subjects)}")
+    print(f"actions:   {', '.join(archive.actions)}")
+    for protocol in PROTOCOLS.values():
+        counts = []
+        for split in SPLITS:
+            try:
+                windows = make_windows(archive, protocol, split)
+                counts.append(f"{split} {len(windows):,}"
+                              + (f" ({len(windows.skipped)} sequences too short)" if windows.skipped else ""))
+            except DataError:
+                counts.append(f"{split} 0")
+        print(f"windows:   {protocol.name} ({protocol.fps:g} FPS, {protocol.observed_frames}->"
+              f"{protocol.predicted_frames}, N={protocol.num_samples}): {'; '.join(counts)}")
+
+
+def _evaluate(args: argparse.Namespace) -> None:
+    from dmmgan.baselines import make_baseline
+    from dmmgan.evaluate import evaluate, format_table
+
+    if (args.method is None) == (args.checkpoint is None):
+        raise SystemExit("dmmgan evaluate: give exactly one of --method and --checkpoint")
+    archive = load_archive(args.data)
+    if args.checkpoint is not None:
+        from dmmgan.predict import Predictor
+
+        predictor = Predictor.from_checkpoint(args.checkpoint)
+        protocol = predictor.protocol
+        if args.protocol is not None and args.protocol != protocol.name:
+            raise SystemExit(f"dmmgan evaluate: the checkpoint was trained for protocol "
+                             f"{protocol.name!r}, not {args.protocol!r}")
+        predict, name = predictor.predict_numpy, Path(args.checkpoint).stem
+    else:
+        protocol = get_protocol(args.protocol or "dmmgan")
+        predict = make_baseline(args.method, predicted_frames=protocol.predicted_frames,
+                                num_samples=protocol.num_samples)
+        name = args.method
+    windows = make_windows(archive, protocol, args.split)
+    report = evaluate(predict, windows, save_predictions=args.save_predictions,
+                      batch_size=args.batch_size)
+    report = {"method": name, "data": archive.source, "split": args.split, **report}
+    print(format_table({name: report}))
+    extras = {key: value for key, value in report["metrics"].items() if "@" in key}
+    if extras:
+        print("horizons: " + ", ".join(f"{key} {value:.3f}" for key, value in extras.items()))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(report, indent=2))
+        print(f"wrote {args.json}")
+    if args.save_predictions:
+        print(f"wrote {args.save_predictions}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="dmmgan", description=__doc__)
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    data = commands.add_parser("data", help="inspect motion data")
+    data_commands = data.add_subparsers(dest="data_command", required=True)
+    info = data_commands.add_parser("info", help="subjects, actions, frames and windows of an archive")
+    info.add_argument("path", help="an .npz motion archive, or 'synthetic'")
+    info.set_defaults(run=_data_info)
+
+    evaluate = commands.add_parser("evaluate", help="evaluate a baseline or a checkpoint")
+    evaluate.add_argument("--method", choices=["zero-velocity", "constant-velocity"])
+    evaluate.add_argument("--checkpoint", help="a trained model's checkpoint")
+    evaluate.add_argument("--data", default="synthetic", help="an .npz archive, or 'synthetic'")
+    evaluate.add_argument("--protocol", choices=list(PROTOCOLS),
+                          help="default: the checkpoint's, or dmmgan")
+    evaluate.add_argument("--split", choices=["test", "val"], default="test")
+    evaluate.add_argument("--json", help="write the report to this JSON file")
+    evaluate.add_argument("--save-predictions", help="write all predictions to this .npz")
+    evaluate.add_argument("--batch-size", type=int, default=64)
+    evaluate.set_defaults(run=_evaluate)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
+    try:
+        args.run(args)
+    except (DataError, FileNotFoundError, ValueError) as error:
+        print(f"dmmgan: error: {error}", file=sys.stderr)
+        raise SystemExit(2) from error
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,155 @@
+"""Motion archives: reading, validating and describing sequences of 3D joint positions.
+
+Two file formats are read:
+
+- **The flat motion archive**: an ``.npz`` with one ``(T, J, 3)`` float array per sequence,
+  keyed ``"Subject/Action trial"`` (for example ``"S9/Walking 1"``), in metres, z up. It is read
+  with ``allow_pickle=False``.
+- **VideoPose3D's** ``data_3d_h36m.npz``: ``positions_3d[subject][action]`` arrays of shape
+  ``(T, 32, 3)`` in metres. Its object arrays need pickle, so pickle is allowed for this one
+  known format only (recognised by its ``positions_3d`` entry), and the 17 joints of
+  :data:`~dmmgan.skeleton.H36M_32_TO_17` are selected. Only open such files from a source you
+  trust.
+
+``"synthetic"`` instead of a path gives the embedded synthetic archive.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from dmmgan.skeleton import H36M_17, H36M_32_TO_17, Skeleton
+
+SYNTHETIC = "synthetic"
+_KEY = re.compile(r"^(?P<subject>[^/]+)/(?P<action>.+?)(?:\s+(?P<trial>\d+))?$")
+# Bone lengths of a human in metres are well below this; in millimetres they are far above.
+_MAX_MEDIAN_BONE_METRES = 1.5
+
+
+class DataError(ValueError):
+    """Bad motion data. The message names the sequence and says what was expected."""
+
+
+def parse_key(key: str) -> tuple[str, str]:
+    """``"S9/Walking 1"`` -> ``("S9", "Walking")``."""
+    match = _KEY.match(key)
+    if match is None:
+        raise DataError(f"sequence key {key!r} is not of the form 'Subject/Action trial'")
+    return match["subject"], match["action"]
+
+
+def validate_sequence(key: str, joints: np.ndarray, skeleton: Skeleton) -> np.ndarray:
+    """Check one sequence ``(T, J, 3)`` and return it as float32, or raise :class:`DataError`."""
+    parse_key(key)
+    joints = np.asarray(joints)
+    if joints.ndim != 3 or joints.shape[1:] != (skeleton.num_joints, 3):
+        raise DataError(
+            f"sequence {key!r} has shape {joints.shape}; expected (T, {skeleton.num_joints}, 3) "
+            f"for skeleton {skeleton.name!r}"
+        )
+    if not np.issubdtype(joints.dtype, np.number):
+        raise DataError(f"sequence {key!r} has dtype {joints.dtype}; expected floats")
+    joints = joints.astype(np.float32, copy=False)
+    bad = ~np.isfinite(joints)
+    if bad.any():
+        frame = int(np.argwhere(bad)[0, 0])
+        raise DataError(
+            f"sequence {key!r} has {int(bad.sum())} NaN or inf values (first at frame {frame})"
+        )
+    if len(joints):
+        median_bone = float(np.median(skeleton.bone_lengths(joints)))
+        if median_bone > _MAX_MEDIAN_BONE_METRES:
+            raise DataError(
+                f"sequence {key!r} has a median bone length of {median_bone:.1f}; this looks like "
+                "millimetres, but dmmgan expects metres (divide by 1000)"
+            )
+    return joints
+
+
+@dataclass(frozen=True)
+class MotionArchive:
+    """Validated sequences ``{key: (T, J, 3) float32}`` at ``fps``, in metres, z up."""
+
+    sequences: dict[str, np.ndarray]
+    fps: float
+    skeleton: Skeleton
+    source: str
+
+    def __post_init__(self) -> None:
+        for key, joints in self.sequences.items():
+            self.sequences[key] = validate_sequence(key, joints, self.skeleton)
+
+    @property
+    def subjects(self) -> list[str]:
+        return sorted({parse_key(key)[0] for key in self.sequences}, key=_natural)
+
+    @property
+    def actions(self) -> list[str]:
+        return sorted({parse_key(key)[1] for key in self.sequences})
+
+    @property
+    def num_frames(self) -> int:
+        return sum(len(joints) for joints in self.sequences.values())
+
+
+def _natural(text: str) -> tuple:
+    return tuple(int(part) if part.isdigit() else part for part in re.split(r"(\d+)", text))
+
+
+def load_archive(source: str | Path, *, skeleton: Skeleton = H36M_17, fps: float = 50.0,
+                 synthetic_seed: int = 0) -> MotionArchive:
+    """Read a motion archive from ``source``: a path, or ``"synthetic"``.
+
+    >>> archive = load_archive("synthetic")
+    >>> archive.skeleton.num_joints, archive.fps
+    (17, 50.0)
+    """
+    if str(source) == SYNTHETIC:
+        from dmmgan.synthetic import generate_synthetic_archive
+
+        sequences = generate_synthetic_archive(seed=synthetic_seed, fps=fps)
+        return MotionArchive(sequences=sequences, fps=fps, skeleton=skeleton, source=SYNTHETIC)
+    path = Path(source)
+    if not path.is_file():
+        raise FileNotFoundError(f"motion archive {str(path)!r} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            if "positions_3d" in archive.files:
+                sequences = _read_videopose3d(path, skeleton)
+            else:
+                sequences = {key: archive[key] for key in archive.files}
+    except (OSError, ValueError) as error:
+        if isinstance(error, DataError):
+            raise
+        raise DataError(f"{str(path)!r} is not a readable .npz motion archive: {error}") from error
+    if not sequences:
+        raise DataError(f"{str(path)!r} holds no sequences")
+    return MotionArchive(sequences=sequences, fps=fps, skeleton=skeleton, source=str(path))
+
+
+def _read_videopose3d(path: Path, skeleton: Skeleton) -> dict[str, np.ndarray]:
+    """VideoPose3D's ``positions_3d[subject][action]`` (T, 32, 3) -> flat 17-joint sequences."""
+    if skeleton.num_joints != len(H36M_32_TO_17):
+        raise DataError(
+            f"{str(path)!r} is a VideoPose3D Human3.6M file (17 joints after selection), but the "
+            f"skeleton {skeleton.name!r} has {skeleton.num_joints} joints"
+        )
+    # Pickle is allowed here only: this known format stores a dict of dicts in an object array.
+    with np.load(path, allow_pickle=True) as archive:
+        positions = archive["positions_3d"].item()
+    sequences = {}
+    for subject, actions in positions.items():
+        for action, joints in actions.items():
+            key = f"{subject}/{action}"
+            joints = np.asarray(joints)
+            if joints.ndim != 3 or joints.shape[1:] != (32, 3):
+                raise DataError(
+                    f"sequence {key!r} in {str(path)!r} has shape {joints.shape}; VideoPose3D "
+                    "files hold (T, 32, 3)"
+                )
+            sequences[key] = joints[:, list(H36M_32_TO_17)]
+    return sequences

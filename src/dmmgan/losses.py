@@ -1,0 +1,160 @@
+"""DMMGAN training losses, one pure function each (tensors in, tensor out).
+
+Notation: ``B`` batch, ``N`` samples, ``T`` future frames, ``J'`` joints of a pose, ``D``
+flattened features per frame, ``d`` the Euclidean distance between two joints. Every loss
+returns a scalar tensor; the distances the paper sums over time are summed over time here too,
+so thresholds such as the similarity ``epsilon`` scale with ``T``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+SIMILARITY_VARIANTS = ("paper", "hinge")
+
+
+def pose_distance_per_sample(pred: Tensor, target: Tensor) -> Tensor:
+    """The paper's distance ``D`` of every sample to the target, summed over time.
+
+    ``D[b, n] = sum_t sum_j || pred[b, n, t, j] - target[b, t, j] ||_2``.
+
+    pred ``(B, N, T, J', 3)``, target ``(B, T, J', 3)`` -> ``(B, N)``.
+    """
+    return torch.linalg.vector_norm(pred - target[:, None], dim=-1).sum(dim=(2, 3))
+
+
+def best_sample_index(pred: Tensor, target: Tensor) -> Tensor:
+    """``Gamma[b] = argmin_n D[b, n]`` (see :func:`pose_distance_per_sample`), no gradient.
+
+    pred ``(B, N, T, J', 3)``, target ``(B, T, J', 3)`` -> ``(B,)`` long.
+    """
+    with torch.no_grad():
+        return pose_distance_per_sample(pred, target).argmin(dim=1)
+
+
+def best_of_n_loss(pred: Tensor, target: Tensor, index: Tensor) -> Tensor:
+    """Best Loss: ``mean_{b,t,k} (pred[b, index[b], t, k] - target[b, t, k])^2``.
+
+    The mean squared error of the selected sample ``Gamma`` only (the paper sums the per-frame
+    MSE over time: the same up to the constant factor ``T``).
+
+    pred ``(B, N, T, D)``, target ``(B, T, D)``, index ``(B,)`` long -> scalar.
+    """
+    rows = torch.arange(pred.shape[0], device=pred.device)
+    return F.mse_loss(pred[rows, index], target)
+
+
+def teacher_forcing_loss(teacher_forced: Tensor, target: Tensor) -> Tensor:
+    """Teacher Forcing Loss: ``mean (teacher_forced - target)^2``.
+
+    teacher_forced ``(B, T, D)`` (the teacher-forced roll-out of sample ``Gamma``),
+    target ``(B, T, D)`` -> scalar.
+    """
+    return F.mse_loss(teacher_forced, target)
+
+
+def similarity_loss(pred_pose: Tensor, *, epsilon: float, variant: str = "paper") -> Tensor:
+    """Similarity Loss on the closest pair of samples.
+
+    ``Gamma1, Gamma2 = argmin_{g1 != g2} sum_t sum_j d(pred[g1, t, j], pred[g2, t, j])``,
+    ``distJoints_j = sum_t d(pred[Gamma1, t, j], pred[Gamma2, t, j])``; then per item
+
+    - ``"paper"``: ``L = -(1/J') sum_j distPenalize_j^2`` with ``distPenalize_j = 0`` if
+      ``distJoints_j < epsilon`` else ``distJoints_j``, exactly the paper's formula. It
+      rewards joints already farther apart than ``epsilon`` without bound and gives no
+      gradient to the joints closer than ``epsilon``, so it need not add diversity;
+    - ``"hinge"``: ``L = (1/J') sum_j relu(epsilon - distJoints_j)^2``: pushes apart the joints
+      of the closest pair that are closer than ``epsilon``, and is zero once all are
+      ``epsilon`` apart.
+
+    The pair is chosen without gradient; the loss is the mean over the batch.
+
+    pred_pose ``(B, N, T, J', 3)`` with ``N >= 2`` -> scalar.
+    """
+    if variant not in SIMILARITY_VARIANTS:
+        raise ValueError(
+            f"unknown similarity variant {variant!r}; valid: {', '.join(SIMILARITY_VARIANTS)}"
+        )
+    batch, samples = pred_pose.shape[:2]
+    if samples < 2:
+        raise ValueError(f"similarity_loss needs at least 2 samples, got {samples}")
+    with torch.no_grad():
+        # One row of the (B, N, N) distance matrix at a time: memory O(B N T J'), not O(B N^2 T J').
+        pair_distance = torch.stack(
+            [pose_distance_per_sample(pred_pose, pred_pose[:, g]) for g in range(samples)], dim=1
+        )
+        pair_distance.diagonal(dim1=1, dim2=2).fill_(float("inf"))  # exclude g1 == g2
+        closest = pair_distance.flatten(1).argmin(dim=1)  # (B,) into the N * N grid
+    rows = torch.arange(batch, device=pred_pose.device)
+    first = pred_pose[rows, closest // samples]  # (B, T, J', 3)
+    second = pred_pose[rows, closest % samples]
+    dist_joints = torch.linalg.vector_norm(first - second, dim=-1).sum(dim=1)  # (B, J')
+    if variant == "paper":
+        penalised = torch.where(dist_joints < epsilon, torch.zeros_like(dist_joints), dist_joints)
+        per_item = -penalised.pow(2).mean(dim=1)
+    else:
+        per_item = F.relu(epsilon - dist_joints).pow(2).mean(dim=1)
+    return per_item.mean()
+
+
+def bone_length_loss(
+    pred_joints: Tensor, target_joints: Tensor, bones: Sequence[tuple[int, int]]
+) -> Tensor:
+    """Joint Loss: each sample's mean bone lengths against the ground truth's.
+
+    With ``len_e(x)_t = || x[t, child_e] - x[t, parent_e] ||`` and ``mean_t`` over the future:
+    ``L = mean_b sum_n sum_e (mean_t len_e(pred[b, n]) - mean_t len_e(target[b]))^2``.
+
+    Joints are hip-relative and include the root (at zero), in metres: denormalise first.
+    pred_joints ``(B, N, T, J, 3)``, target_joints ``(B, T, J, 3)``, bones ``(child, parent)``
+    pairs (e.g. ``Skeleton.bones``) -> scalar.
+    """
+    if not bones:
+        raise ValueError("bone_length_loss needs at least one (child, parent) bone")
+    children, parents = (torch.as_tensor(side, device=pred_joints.device) for side in zip(*bones))
+
+    def mean_lengths(joints: Tensor) -> Tensor:  # (..., T, J, 3) -> (..., E)
+        bone_vectors = joints[..., children, :] - joints[..., parents, :]
+        return torch.linalg.vector_norm(bone_vectors, dim=-1).mean(dim=-2)
+
+    error = mean_lengths(pred_joints) - mean_lengths(target_joints)[:, None]  # (B, N, E)
+    return error.pow(2).sum(dim=(1, 2)).mean()
+
+
+def critic_loss(real_scores: Tensor, fake_scores: Tensor) -> Tensor:
+    """WGAN critic loss ``E[f(fake)] - E[f(real)]``. real_scores, fake_scores ``(B,)`` -> scalar."""
+    return fake_scores.mean() - real_scores.mean()
+
+
+def gradient_penalty(
+    critic: Callable[[Tensor], Tensor],
+    real: Tensor,
+    fake: Tensor,
+    *,
+    generator: torch.Generator | None = None,
+) -> Tensor:
+    """WGAN-GP penalty ``E[(|| grad_x f(x) ||_2 - 1)^2]`` at ``x = a real + (1 - a) fake``.
+
+    ``a ~ U(0, 1)`` once per item; the norm is over all of an item's features. ``real`` and
+    ``fake`` are detached (the penalty trains the critic only) and the gradient is built with
+    ``create_graph=True`` so the penalty can be backpropagated into the critic. For a
+    conditional critic pass a closure binding the observed history, e.g.
+    ``lambda future: critic(observed, future)``. ``generator`` draws ``a`` (on its device).
+
+    critic ``(B, ...) -> (B,)``, real and fake ``(B, ...)`` -> scalar.
+    """
+    draw_device = real.device if generator is None else generator.device
+    alpha = torch.rand(real.shape[0], generator=generator, device=draw_device, dtype=real.dtype)
+    alpha = alpha.to(real.device).view(-1, *([1] * (real.dim() - 1)))
+    mixed = (alpha * real.detach() + (1 - alpha) * fake.detach()).requires_grad_(True)
+    (gradient,) = torch.autograd.grad(critic(mixed).sum(), mixed, create_graph=True)
+    return (torch.linalg.vector_norm(gradient.flatten(1), dim=1) - 1).pow(2).mean()
+
+
+def generator_adversarial_loss(fake_scores: Tensor) -> Tensor:
+    """Generator's WGAN loss ``-E[f(fake)]``. fake_scores ``(B,)`` -> scalar."""
+    return -fake_scores.mean()

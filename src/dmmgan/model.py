@@ -1,0 +1,455 @@
+"""DMMGAN networks: the 3D pose module, the hip prediction module and the WGAN critic.
+
+All tensors are batch-first and already normalised (z-scores) by the caller:
+
+- ``observed_pose``: ``(B, T_obs, P)`` with ``P = (J - 1) * 3``, the non-root joints minus the
+  root, flattened;
+- ``observed_hip``: ``(B, T_obs, 3)``, the root minus the root at the last observed frame;
+- future poses and hips have the same layout with ``T_pred`` frames, and ``N`` samples are
+  stacked on a sample axis after the batch axis: ``(B, N, T_pred, P)``.
+
+Nothing here assumes a particular skeleton: ``ModelConfig.num_joints`` sets ``P``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor, nn
+from torch.nn.attention import SDPBackend, sdpa_kernel
+
+
+@dataclass
+class ModelConfig:
+    """Sizes and switches of :class:`DMMGAN` and :class:`Critic`."""
+
+    # Human3.6M's 17-joint skeleton, the paper's benchmark.
+    num_joints: int = 17
+    # 0.5 s observed -> 2 s predicted at 10 FPS (the 50 Hz protocol is 25 -> 100).
+    observed_frames: int = 5
+    predicted_frames: int = 20
+    # The paper's N = 10 diverse futures per history.
+    num_samples: int = 10
+    # Transformer width/depth of the pose encoder: small, because the input is at most a
+    # few dozen frames of 48 numbers; two layers already mix all frames.
+    d_model: int = 128
+    num_heads: int = 4
+    num_layers: int = 2
+    feedforward_dim: int = 256
+    dropout: float = 0.1
+    # Size of each learned prior z_n = f(l_E)_n; it seeds and conditions one roll-out.
+    prior_dim: int = 64
+    # GRU state of the pose generators: twice d_model, as a pose roll-out of up to 100
+    # frames has to carry the whole motion in its state.
+    gru_hidden: int = 256
+    # True: one GRU shared by the N roll-outs, told apart by their priors (each step input
+    # carries z_n and the state starts from z_n). It has N times fewer parameters and runs
+    # all N roll-outs as one batched GRU call per step. False: N separate GRU generators as
+    # drawn in the paper's figure (N times the parameters, N calls per step).
+    share_generators: bool = True
+    # Width sigma of the hip module's two encoders and its GRU state: the trajectory is 3
+    # numbers per frame, so half the pose module's sizes suffice.
+    hip_d_model: int = 64
+    hip_gru_hidden: int = 128
+    # False gives the HipOnly ablation: the hip GRU sees only the hip history (plus a learned
+    # step embedding), not the predicted pose.
+    use_pose_for_hip: bool = True
+    # True: the hip module sees the pose samples detached, so hip errors train the hip module
+    # only and never bend the poses (which the pose losses and the critic already shape);
+    # the pose->hip mapping is learnt from predicted and ground-truth poses alike.
+    detach_pose_for_hip: bool = True
+    # Critic: as wide as the pose encoder so it is no weaker than the generator; no dropout,
+    # because a stochastic critic makes the gradient penalty estimate noisy.
+    critic_d_model: int = 128
+    critic_layers: int = 2
+    critic_dropout: float = 0.0
+
+    def __post_init__(self) -> None:
+        positive = (
+            "num_joints", "observed_frames", "predicted_frames", "num_samples", "d_model",
+            "num_heads", "num_layers", "feedforward_dim", "prior_dim", "gru_hidden",
+            "hip_d_model", "hip_gru_hidden", "critic_d_model", "critic_layers",
+        )
+        for name in positive:
+            value = getattr(self, name)
+            if not isinstance(value, int) or value <= 0:
+                raise ValueError(f"ModelConfig.{name} must be a positive integer, got {value!r}")
+        if self.num_joints < 2:
+            raise ValueError(
+                "ModelConfig.num_joints must be at least 2 (root + one joint), "
+                f"got {self.num_joints}"
+            )
+        for name in ("d_model", "hip_d_model", "critic_d_model"):
+            if getattr(self, name) % self.num_heads:
+                raise ValueError(
+                    f"ModelConfig.{name}={getattr(self, name)} must be divisible by "
+                    f"num_heads={self.num_heads}"
+                )
+        for name in ("dropout", "critic_dropout"):
+            if not 0.0 <= getattr(self, name) < 1.0:
+                raise ValueError(
+                    f"ModelConfig.{name} must be in [0, 1), got {getattr(self, name)!r}"
+                )
+
+    @property
+    def pose_dim(self) -> int:
+        """``P = (J - 1) * 3``, the features of one hip-relative pose frame."""
+        return (self.num_joints - 1) * 3
+
+    @property
+    def motion_dim(self) -> int:
+        """``P + 3``, the features of one full-motion frame (pose, then hip) seen by the critic."""
+        return self.pose_dim + 3
+
+
+def _check_shape(name: str, tensor: Tensor, expected: tuple[int | None, ...]) -> None:
+    """Raise a ValueError unless ``tensor`` has ``expected`` shape (``None`` matches any size)."""
+    if tensor.dim() != len(expected) or any(
+        want is not None and got != want for got, want in zip(tensor.shape, expected)
+    ):
+        shown = tuple("*" if want is None else want for want in expected)
+        raise ValueError(f"{name} must have shape {shown}, got {tuple(tensor.shape)}")
+
+
+class SinusoidalPositionalEncoding(nn.Module):
+    """Adds the fixed sine/cosine encoding of Vaswani et al. to ``(B, T, d)``, ``T <= max_len``."""
+
+    def __init__(self, d_model: int, max_len: int) -> None:
+        super().__init__()
+        position = torch.arange(max_len, dtype=torch.float32)[:, None]
+        even = torch.arange(0, d_model, 2, dtype=torch.float32)
+        frequency = torch.exp(even * (-math.log(10000.0) / d_model))
+        table = torch.zeros(max_len, d_model)
+        table[:, 0::2] = torch.sin(position * frequency)
+        table[:, 1::2] = torch.cos(position * frequency[: d_model // 2])
+        self.register_buffer("table", table, persistent=False)  # (max_len, d)
+
+    def forward(self, x: Tensor) -> Tensor:
+        """``(B, T, d) -> (B, T, d)``."""
+        return x + self.table[: x.shape[1]]
+
+
+class SequenceEncoder(nn.Module):
+    """Linear frame embedding + positional encoding + pre-norm ``nn.TransformerEncoder``."""
+
+    def __init__(
+        self,
+        *,
+        in_dim: int,
+        d_model: int,
+        max_len: int,
+        num_layers: int,
+        num_heads: int,
+        feedforward_dim: int,
+        dropout: float,
+    ) -> None:
+        super().__init__()
+        self.embed = nn.Linear(in_dim, d_model)
+        self.position = SinusoidalPositionalEncoding(d_model, max_len)
+        layer = nn.TransformerEncoderLayer(
+            d_model, num_heads, feedforward_dim, dropout,
+            activation="relu", batch_first=True, norm_first=True,
+        )
+        self.encoder = nn.TransformerEncoder(
+            layer, num_layers, norm=nn.LayerNorm(d_model), enable_nested_tensor=False
+        )
+
+    def forward(self, x: Tensor, offset: Tensor | None = None) -> Tensor:
+        """``(B, T, in_dim) -> (B, T, d)``; ``offset`` (``(T, d)``) is added to the embedding."""
+        h = self.position(self.embed(x))
+        if offset is not None:
+            h = h + offset
+        return self.encoder(h)
+
+
+class PoseGenerator(nn.Module):
+    """One GRU generator: rolls out future poses from a prior, predicting per-frame residuals."""
+
+    def __init__(self, *, pose_dim: int, prior_dim: int, hidden: int) -> None:
+        super().__init__()
+        self.init_hidden = nn.Linear(prior_dim, hidden)
+        self.cell = nn.GRUCell(pose_dim + prior_dim, hidden)
+        self.head = nn.Linear(hidden, pose_dim)
+
+    def forward(
+        self,
+        prior: Tensor,
+        last_pose: Tensor,
+        steps: int,
+        teacher: Tensor | None = None,
+        feed_teacher: Tensor | None = None,
+    ) -> Tensor:
+        """Roll out ``steps`` poses for ``M`` independent sequences.
+
+        prior ``(M, prior_dim)``; last_pose ``(M, P)``, the input of the first step;
+        teacher ``(M, steps, P)`` and feed_teacher ``(M, steps - 1)`` bool: where
+        ``feed_teacher[m, t]``, step ``t + 1`` gets ``teacher[m, t]`` as its previous pose
+        instead of the prediction of step ``t``. Returns ``(M, steps, P)``.
+        """
+        h = torch.tanh(self.init_hidden(prior))  # (M, H)
+        previous = last_pose  # (M, P)
+        outputs = []
+        for t in range(steps):
+            h = self.cell(torch.cat([previous, prior], dim=-1), h)
+            previous = previous + self.head(h)  # residual: next = previous + delta
+            outputs.append(previous)
+            if feed_teacher is not None and t + 1 < steps:
+                previous = torch.where(feed_teacher[:, t, None], teacher[:, t], previous)
+        return torch.stack(outputs, dim=1)
+
+
+class PoseModule(nn.Module):
+    """Transformer encoder -> latent ``l_E`` -> ``N`` learned priors -> ``N`` GRU roll-outs."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.encoder = SequenceEncoder(
+            in_dim=config.pose_dim,
+            d_model=config.d_model,
+            max_len=config.observed_frames,
+            num_layers=config.num_layers,
+            num_heads=config.num_heads,
+            feedforward_dim=config.feedforward_dim,
+            dropout=config.dropout,
+        )
+        # z = f(l_E): a deterministic map from the flattened encoding to N priors.
+        self.to_priors = nn.Sequential(
+            nn.Linear(config.observed_frames * config.d_model, config.gru_hidden),
+            nn.ReLU(),
+            nn.Linear(config.gru_hidden, config.num_samples * config.prior_dim),
+        )
+        num_generators = 1 if config.share_generators else config.num_samples
+        self.generators = nn.ModuleList(
+            PoseGenerator(
+                pose_dim=config.pose_dim, prior_dim=config.prior_dim, hidden=config.gru_hidden
+            )
+            for _ in range(num_generators)
+        )
+
+    def priors(self, observed_pose: Tensor) -> Tensor:
+        """``(B, T_obs, P) -> (B, N, prior_dim)``: the priors ``z = f(l_E)``."""
+        latent = self.encoder(observed_pose).flatten(1)  # l_E: (B, T_obs * d)
+        return self.to_priors(latent).view(-1, self.config.num_samples, self.config.prior_dim)
+
+    def forward(self, observed_pose: Tensor) -> Tensor:
+        """``(B, T_obs, P) -> (B, N, T_pred, P)``: the N free-running roll-outs."""
+        cfg = self.config
+        batch = observed_pose.shape[0]
+        priors = self.priors(observed_pose)  # (B, N, Z)
+        last_pose = observed_pose[:, -1]  # (B, P)
+        if cfg.share_generators:
+            flat = self.generators[0](
+                priors.reshape(batch * cfg.num_samples, cfg.prior_dim),
+                last_pose.repeat_interleave(cfg.num_samples, dim=0),
+                cfg.predicted_frames,
+            )  # (B * N, T_pred, P)
+            return flat.view(batch, cfg.num_samples, cfg.predicted_frames, cfg.pose_dim)
+        rollouts = [
+            generator(priors[:, n], last_pose, cfg.predicted_frames)
+            for n, generator in enumerate(self.generators)
+        ]
+        return torch.stack(rollouts, dim=1)
+
+    def rollout_teacher_forced(
+        self,
+        observed_pose: Tensor,
+        teacher_pose: Tensor,
+        sample_index: Tensor,
+        *,
+        ratio: float,
+        generator: torch.Generator | None = None,
+    ) -> Tensor:
+        """Roll out one sample per batch item with teacher forcing.
+
+        observed_pose ``(B, T_obs, P)``; teacher_pose ``(B, T_pred, P)``, the ground truth;
+        sample_index ``(B,)`` long, the sample to roll out for each item (the best one, Γ).
+        At every step after the first, each item independently (Bernoulli(``ratio``)) gets the
+        ground-truth previous frame instead of its own prediction. ``ratio=0`` reproduces
+        ``forward(observed_pose)[b, sample_index[b]]``. Returns ``(B, T_pred, P)``.
+        """
+        if not 0.0 <= ratio <= 1.0:
+            raise ValueError(f"teacher forcing ratio must be in [0, 1], got {ratio!r}")
+        batch = observed_pose.shape[0]
+        steps = self.config.predicted_frames
+        priors = self.priors(observed_pose)  # (B, N, Z)
+        rows = torch.arange(batch, device=priors.device)
+        prior = priors[rows, sample_index]  # (B, Z)
+        last_pose = observed_pose[:, -1]  # (B, P)
+        draw_device = observed_pose.device if generator is None else generator.device
+        draws = torch.rand(batch, steps - 1, generator=generator, device=draw_device)
+        feed_teacher = (draws < ratio).to(observed_pose.device)  # (B, T_pred - 1)
+        if self.config.share_generators:
+            return self.generators[0](prior, last_pose, steps, teacher_pose, feed_teacher)
+        output = observed_pose.new_empty(batch, steps, self.config.pose_dim)
+        for n in sample_index.unique().tolist():
+            chosen = sample_index == n
+            output[chosen] = self.generators[n](
+                prior[chosen], last_pose[chosen], steps, teacher_pose[chosen], feed_teacher[chosen]
+            )
+        return output
+
+
+class HipModule(nn.Module):
+    """Predicts the hip trajectory of each given pose sequence from the observed hip history.
+
+    ``l_H``: a transformer encoder over the observed hip, flattened (``T_obs * sigma``) and
+    projected to ``sigma``. ``l_P,i``: a second transformer encoder over one future pose
+    sequence, one ``sigma`` vector per future frame. A GRU cell steps through the future,
+    reading ``concat(l_P,i, l_H, previous hip)`` and adding a residual to the previous hip.
+    Without the pose encoder (HipOnly), a learned step embedding takes the place of ``l_P,i``.
+    """
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        self.config = config
+        sigma = config.hip_d_model
+        encoder_sizes = dict(
+            d_model=sigma,
+            num_layers=config.num_layers,
+            num_heads=config.num_heads,
+            feedforward_dim=config.feedforward_dim,
+            dropout=config.dropout,
+        )
+        self.history_encoder = SequenceEncoder(
+            in_dim=3, max_len=config.observed_frames, **encoder_sizes
+        )
+        self.history_projection = nn.Linear(config.observed_frames * sigma, sigma)
+        if config.use_pose_for_hip:
+            self.pose_encoder = SequenceEncoder(
+                in_dim=config.pose_dim, max_len=config.predicted_frames, **encoder_sizes
+            )
+        else:
+            self.step_embedding = nn.Parameter(0.02 * torch.randn(config.predicted_frames, sigma))
+        self.init_hidden = nn.Linear(sigma, config.hip_gru_hidden)
+        self.cell = nn.GRUCell(2 * sigma + 3, config.hip_gru_hidden)
+        self.head = nn.Linear(config.hip_gru_hidden, 3)
+
+    def forward(self, observed_hip: Tensor, future_pose: Tensor) -> Tensor:
+        """observed_hip ``(B, T_obs, 3)``, future_pose ``(B, K, T_pred, P)`` ->
+        ``(B, K, T_pred, 3)``. HipOnly returns one trajectory expanded (a view) over ``K``."""
+        cfg = self.config
+        batch, samples = future_pose.shape[:2]
+        encoded = self.history_encoder(observed_hip).flatten(1)  # (B, T_obs * sigma)
+        history = self.history_projection(encoded)  # l_H: (B, sigma)
+        last_hip = observed_hip[:, -1]  # (B, 3)
+        if cfg.use_pose_for_hip:
+            # Every pose sample gets its own trajectory: batch the B * K sequences.
+            frames = self.pose_encoder(future_pose.flatten(0, 1))  # l_P: (B * K, T_pred, sigma)
+            history = history.repeat_interleave(samples, dim=0)  # (B * K, sigma)
+            last_hip = last_hip.repeat_interleave(samples, dim=0)  # (B * K, 3)
+        else:
+            # HipOnly: the trajectory ignores the pose, so it is the same for all K samples.
+            frames = self.step_embedding.expand(batch, -1, -1)  # (B, T_pred, sigma)
+        h = torch.tanh(self.init_hidden(history))
+        # The step-invariant part of the GRU input, (M, T_pred, 2 sigma).
+        context = torch.cat([frames, history[:, None].expand_as(frames)], dim=-1)
+        previous = last_hip
+        outputs = []
+        for t in range(cfg.predicted_frames):
+            h = self.cell(torch.cat([context[:, t], previous], dim=-1), h)
+            previous = previous + self.head(h)
+            outputs.append(previous)
+        hip = torch.stack(outputs, dim=1)  # (B * K or B, T_pred, 3)
+        if cfg.use_pose_for_hip:
+            return hip.view(batch, samples, cfg.predicted_frames, 3)
+        return hip[:, None].expand(-1, samples, -1, -1)
+
+
+class DMMGAN(nn.Module):
+    """The DMMGAN generator: N diverse future poses, then a hip trajectory for each."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.pose_module = PoseModule(config)
+        self.hip_module = HipModule(config)
+
+    def forward(self, observed_pose: Tensor, observed_hip: Tensor) -> tuple[Tensor, Tensor]:
+        """observed_pose ``(B, T_obs, P)``, observed_hip ``(B, T_obs, 3)`` ->
+        pose ``(B, N, T_pred, P)``, hip ``(B, N, T_pred, 3)``."""
+        self._check_observed(observed_pose, observed_hip)
+        pose = self.pose_module(observed_pose)
+        hip_input = pose.detach() if self.config.detach_pose_for_hip else pose
+        return pose, self.hip_module(observed_hip, hip_input)
+
+    def predict_hip(self, observed_hip: Tensor, future_pose: Tensor) -> Tensor:
+        """observed_hip ``(B, T_obs, 3)``, future_pose ``(B, K, T_pred, P)`` ->
+        ``(B, K, T_pred, 3)``.
+
+        For example the ground-truth future pose with ``K = 1``. The pose is used as given
+        (not detached).
+        """
+        cfg = self.config
+        _check_shape("observed_hip", observed_hip, (None, cfg.observed_frames, 3))
+        expected = (observed_hip.shape[0], None, cfg.predicted_frames, cfg.pose_dim)
+        _check_shape("future_pose", future_pose, expected)
+        return self.hip_module(observed_hip, future_pose)
+
+    def rollout_teacher_forced(
+        self,
+        observed_pose: Tensor,
+        teacher_pose: Tensor,
+        sample_index: Tensor,
+        *,
+        ratio: float,
+        generator: torch.Generator | None = None,
+    ) -> Tensor:
+        """Teacher-forced pose roll-out of one sample per item, see
+        :meth:`PoseModule.rollout_teacher_forced`. observed_pose ``(B, T_obs, P)``,
+        teacher_pose ``(B, T_pred, P)``, sample_index ``(B,)`` -> ``(B, T_pred, P)``."""
+        cfg = self.config
+        batch = observed_pose.shape[0]
+        _check_shape("observed_pose", observed_pose, (None, cfg.observed_frames, cfg.pose_dim))
+        _check_shape("teacher_pose", teacher_pose, (batch, cfg.predicted_frames, cfg.pose_dim))
+        _check_shape("sample_index", sample_index, (batch,))
+        return self.pose_module.rollout_teacher_forced(
+            observed_pose, teacher_pose, sample_index, ratio=ratio, generator=generator
+        )
+
+    def _check_observed(self, observed_pose: Tensor, observed_hip: Tensor) -> None:
+        cfg = self.config
+        _check_shape("observed_pose", observed_pose, (None, cfg.observed_frames, cfg.pose_dim))
+        _check_shape("observed_hip", observed_hip, (observed_pose.shape[0], cfg.observed_frames, 3))
+
+
+class Critic(nn.Module):
+    """Conditional WGAN-GP critic over full motions (pose and hip, ``P + 3`` features a frame).
+
+    The observed history and the (real or generated) future are concatenated along time; a
+    learned segment embedding marks which frames are observed, a sinusoidal encoding gives
+    their position, a transformer encoder mixes them and the mean over frames is mapped to one
+    unbounded score. Layer norm only, no batch norm, as the gradient penalty is per sample.
+    """
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        self.config = config
+        total = config.observed_frames + config.predicted_frames
+        self.encoder = SequenceEncoder(
+            in_dim=config.motion_dim,
+            d_model=config.critic_d_model,
+            max_len=total,
+            num_layers=config.critic_layers,
+            num_heads=config.num_heads,
+            feedforward_dim=config.feedforward_dim,
+            dropout=config.critic_dropout,
+        )
+        self.segment = nn.Embedding(2, config.critic_d_model)  # 0: observed, 1: future
+        segment_ids = (torch.arange(total) >= config.observed_frames).long()
+        self.register_buffer("segment_ids", segment_ids, persistent=False)  # (T_obs + T_pred,)
+        self.score = nn.Linear(config.critic_d_model, 1)
+
+    def forward(self, observed: Tensor, future: Tensor) -> Tensor:
+        """observed ``(B, T_obs, P + 3)``, future ``(B, T_pred, P + 3)`` -> scores ``(B,)``."""
+        cfg = self.config
+        _check_shape("observed", observed, (None, cfg.observed_frames, cfg.motion_dim))
+        _check_shape("future", future, (observed.shape[0], cfg.predicted_frames, cfg.motion_dim))
+        motion = torch.cat([observed, future], dim=1)  # (B, T_obs + T_pred, P + 3)
+        # The gradient penalty differentiates the critic twice; the fused attention kernels
+        # have no double backward, the math one has.
+        with sdpa_kernel(SDPBackend.MATH):
+            h = self.encoder(motion, self.segment(self.segment_ids))  # (B, T, d)
+        return self.score(h.mean(dim=1)).squeeze(-1)

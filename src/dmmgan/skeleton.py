@@ -1,0 +1,101 @@
+"""Skeletons: joint names, parents and left/right pairs.
+
+Domain conventions used everywhere in dmmgan (written down once, here):
+
+- Positions are in **metres**, the **z axis points up**, arrays are batch-first.
+- A motion is an array ``(T, J, 3)`` of global joint positions; joint ``root`` (the hip,
+  index 0 for Human3.6M) carries the global trajectory.
+- **Pose** means the non-root joints minus the root, frame by frame: ``(T, J - 1, 3)``.
+- **Trajectory** (or *hip*) means the root position minus the root position at the last
+  observed frame: ``(T, 3)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Skeleton:
+    """A kinematic tree.
+
+    ``parents[j]`` is the parent of joint ``j`` (``-1`` for the root). ``symmetry`` lists the
+    left/right joint pairs. The root must be joint 0, so that the hip-relative pose is simply
+    ``joints[..., 1:, :] - joints[..., :1, :]``.
+
+    >>> H36M_17.num_joints, H36M_17.bones[:2]
+    (17, ((1, 0), (2, 1)))
+    """
+
+    name: str
+    joint_names: tuple[str, ...]
+    parents: tuple[int, ...]
+    symmetry: tuple[tuple[int, int], ...] = ()
+
+    def __post_init__(self) -> None:
+        if len(self.joint_names) != len(self.parents):
+            raise ValueError(
+                f"skeleton {self.name!r}: {len(self.joint_names)} joint names but "
+                f"{len(self.parents)} parents"
+            )
+        if not self.parents or self.parents[0] != -1 or -1 in self.parents[1:]:
+            raise ValueError(f"skeleton {self.name!r}: joint 0 must be the only root (parent -1)")
+        for child, parent in enumerate(self.parents[1:], start=1):
+            if not 0 <= parent < child:
+                raise ValueError(
+                    f"skeleton {self.name!r}: joint {child} has parent {parent}; parents must "
+                    "come before their children"
+                )
+        for left, right in self.symmetry:
+            if not (0 <= left < self.num_joints and 0 <= right < self.num_joints):
+                raise ValueError(f"skeleton {self.name!r}: symmetry pair {(left, right)} out of range")
+
+    @property
+    def num_joints(self) -> int:
+        return len(self.parents)
+
+    @property
+    def bones(self) -> tuple[tuple[int, int], ...]:
+        """``(child, parent)`` pairs, one per non-root joint."""
+        return tuple((child, parent) for child, parent in enumerate(self.parents) if parent >= 0)
+
+    def bone_lengths(self, joints: np.ndarray) -> np.ndarray:
+        """Bone lengths ``(..., J - 1)`` of global or hip-relative joints ``(..., J, 3)``."""
+        children, parents = np.array(self.bones).T
+        return np.linalg.norm(joints[..., children, :] - joints[..., parents, :], axis=-1)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "joint_names": list(self.joint_names),
+            "parents": list(self.parents),
+            "symmetry": [list(pair) for pair in self.symmetry],
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "Skeleton":
+        return cls(
+            name=str(data["name"]),
+            joint_names=tuple(data["joint_names"]),
+            parents=tuple(int(p) for p in data["parents"]),
+            symmetry=tuple((int(a), int(b)) for a, b in data.get("symmetry", ())),
+        )
+
+
+H36M_17 = Skeleton(
+    name="h36m-17",
+    joint_names=(
+        "Hip", "RHip", "RKnee", "RFoot", "LHip", "LKnee", "LFoot", "Spine", "Thorax",
+        "Nose", "Head", "LShoulder", "LElbow", "LWrist", "RShoulder", "RElbow", "RWrist",
+    ),
+    parents=(-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 9, 8, 11, 12, 8, 14, 15),
+    symmetry=((1, 4), (2, 5), (3, 6), (11, 14), (12, 15), (13, 16)),
+)
+
+# The 17 of VideoPose3D's 32 Human3.6M joints that give H36M_17's order.
+H36M_32_TO_17 = (0, 1, 2, 3, 6, 7, 8, 12, 13, 14, 15, 17, 18, 19, 25, 26, 27)
+
+SKELETONS = {H36M_17.name: H36M_17}

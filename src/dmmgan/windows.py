@@ -1,0 +1,138 @@
+"""Cutting archives into observed/predicted windows, and the train/validation/test splits.
+
+Test windows follow ``EVALUATION.md``: for each test sequence (subsampled to the protocol's
+rate, phase 0), windows start at ``s = 0, t_obs, 2 t_obs, ...`` while
+``s + t_obs + t_pred < T``. Training windows start every ``train_stride`` model frames and,
+when the protocol subsamples, use every phase of the subsampling. Validation takes the last
+``val_fraction`` of each training sequence, so it never touches the test subjects nor overlaps
+the training frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dmmgan.data import DataError, MotionArchive, parse_key
+from dmmgan.protocols import Protocol
+
+TRAIN_SUBJECTS = ("S1", "S5", "S6", "S7", "S8")
+TEST_SUBJECTS = ("S9", "S11")
+SPLITS = ("train", "val", "test")
+
+
+@dataclass(frozen=True)
+class SplitConfig:
+    """Which subjects train and test, and how training and validation windows are cut."""
+
+    train_subjects: tuple[str, ...] = TRAIN_SUBJECTS
+    test_subjects: tuple[str, ...] = TEST_SUBJECTS
+    # The tail of each training sequence held out for validation (hyper-parameters, model
+    # selection). 10% keeps ~90% of the training motion while giving ~1,000 validation windows.
+    val_fraction: float = 0.1
+    train_stride: int = 1
+
+    def __post_init__(self) -> None:
+        overlap = set(self.train_subjects) & set(self.test_subjects)
+        if overlap:
+            raise ValueError(f"subjects {sorted(overlap)} are in both the train and test splits")
+        if not 0.0 <= self.val_fraction < 1.0:
+            raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
+        if self.train_stride < 1:
+            raise ValueError(f"train_stride must be >= 1, got {self.train_stride}")
+
+
+@dataclass
+class WindowSet:
+    """Windows of one split, stored as offsets into one concatenated frame buffer.
+
+    ``buffer`` is ``(F, J, 3)``: every (subsampled) sequence end to end. Window ``i`` is
+    ``buffer[offsets[i] : offsets[i] + window_frames]``. ``keys[i]`` and ``starts[i]`` give its
+    sequence and its first frame in the source (50 Hz) sequence.
+    """
+
+    protocol: Protocol
+    buffer: np.ndarray
+    offsets: np.ndarray
+    keys: list[str]
+    starts: np.ndarray
+    skipped: list[str] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.offsets)
+
+    @property
+    def actions(self) -> list[str]:
+        return [parse_key(key)[1] for key in self.keys]
+
+    def gather(self, indices: np.ndarray | slice | None = None) -> np.ndarray:
+        """Windows ``(W, T_obs + T_pred, J, 3)`` for ``indices`` (all when ``None``)."""
+        offsets = self.offsets if indices is None else self.offsets[indices]
+        frames = offsets[:, None] + np.arange(self.protocol.window_frames)
+        return self.buffer[frames]
+
+
+def split_of(key: str, config: SplitConfig) -> str:
+    subject, _ = parse_key(key)
+    if subject in config.train_subjects:
+        return "train"
+    if subject in config.test_subjects:
+        return "test"
+    raise DataError(
+        f"sequence {key!r} has subject {subject!r}, which is in neither the train subjects "
+        f"{list(config.train_subjects)} nor the test subjects {list(config.test_subjects)}"
+    )
+
+
+def make_windows(archive: MotionArchive, protocol: Protocol, split: str,
+                 config: SplitConfig = SplitConfig()) -> WindowSet:
+    """Cut the ``split`` ("train", "val" or "test") of ``archive`` into windows."""
+    if split not in SPLITS:
+        raise ValueError(f"unknown split {split!r}; valid: {', '.join(SPLITS)}")
+    if archive.fps != protocol.source_fps:
+        raise DataError(
+            f"protocol {protocol.name!r} expects {protocol.source_fps:g} Hz data, but the archive "
+            f"{archive.source!r} is at {archive.fps:g} Hz"
+        )
+    step, length = protocol.frame_step, protocol.window_frames
+    pieces, offsets, keys, starts, skipped = [], [], [], [], []
+    total = 0
+    for key, joints in archive.sequences.items():
+        sequence_split = split_of(key, config)
+        if (sequence_split == "test") != (split == "test"):
+            continue
+        first, last = 0, len(joints)
+        if split != "test":
+            boundary = len(joints) - int(round(config.val_fraction * len(joints)))
+            first, last = (0, boundary) if split == "train" else (boundary, len(joints))
+        phases = range(step) if split == "train" else (0,)
+        stride = config.train_stride if split == "train" else protocol.observed_frames
+        found = False
+        for phase in phases:
+            frames = joints[first + phase:last:step]
+            # The rule of EVALUATION.md: s + t_obs + t_pred < T (strict).
+            window_starts = np.arange(0, len(frames) - length, stride)
+            if len(window_starts) == 0:
+                continue
+            found = True
+            pieces.append(frames)
+            offsets.append(total + window_starts)
+            starts.append(first + phase + window_starts * step)
+            keys.extend([key] * len(window_starts))
+            total += len(frames)
+        if not found:
+            skipped.append(key)
+    if not pieces:
+        raise DataError(
+            f"no {split} windows of {length} frames in {archive.source!r} for protocol "
+            f"{protocol.name!r} ({len(skipped)} sequences too short)"
+        )
+    return WindowSet(
+        protocol=protocol,
+        buffer=np.concatenate(pieces),
+        offsets=np.concatenate(offsets),
+        keys=keys,
+        starts=np.concatenate(starts),
+        skipped=skipped,
+    )

@@ -1,0 +1,175 @@
+"""Losses on hand-made tensors whose values are worked out by hand in the comments."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from dmmgan.losses import (
+    best_of_n_loss,
+    best_sample_index,
+    bone_length_loss,
+    critic_loss,
+    generator_adversarial_loss,
+    gradient_penalty,
+    pose_distance_per_sample,
+    similarity_loss,
+    teacher_forcing_loss,
+)
+from dmmgan.skeleton import H36M_17
+
+
+def _samples(*poses: list[list[float]]) -> torch.Tensor:
+    """One batch item, T = 1: each pose is a list of joints -> (1, N, 1, J', 3)."""
+    return torch.tensor(poses, dtype=torch.float64)[None, :, None]
+
+
+def test_pose_distance_sums_euclidean_over_time_and_joints() -> None:
+    target = torch.zeros(1, 2, 2, 3, dtype=torch.float64)  # (B, T, J', 3)
+    pred = torch.zeros(1, 2, 2, 2, 3, dtype=torch.float64)  # (B, N, T, J', 3)
+    pred[0, 0, 0, 0] = torch.tensor([3.0, 4.0, 0.0])  # 5
+    pred[0, 0, 1, 1] = torch.tensor([0.0, 0.0, 2.0])  # 2
+    pred[0, 1, 1, 0] = torch.tensor([1.0, 2.0, 2.0])  # 3
+    assert pose_distance_per_sample(pred, target).tolist() == [[7.0, 3.0]]
+
+
+def test_best_of_n_picks_the_closest_sample_and_its_mse() -> None:
+    # Item 0: distances 3, 1, 2 -> sample 1. Item 1: distances 1, 2, 0.5 -> sample 2.
+    pred = torch.cat(
+        [
+            _samples([[3.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]], [[0.0, 0.0, -2.0]]),
+            _samples([[1.0, 0.0, 0.0]], [[0.0, 2.0, 0.0]], [[0.0, 0.0, 0.5]]),
+        ]
+    )
+    target = torch.zeros(2, 1, 1, 3, dtype=torch.float64)
+    index = best_sample_index(pred, target)
+    assert index.tolist() == [1, 2]
+    # Selected errors (0, 1, 0) and (0, 0, 0.5): mean of squares = (1 + 0.25) / 6.
+    loss = best_of_n_loss(pred.flatten(3), target.flatten(2), index)
+    assert loss.item() == pytest.approx(1.25 / 6)
+
+
+def test_teacher_forcing_loss_is_mse() -> None:
+    predicted = torch.tensor([[[1.0, 2.0], [3.0, 4.0]]])
+    target = torch.tensor([[[1.0, 0.0], [3.0, 2.0]]])
+    assert teacher_forcing_loss(predicted, target).item() == pytest.approx(8.0 / 4)
+
+
+# Three samples, two joints, one frame. D(0, 1) = 1, D(0, 2) = 3 + 4 = 7,
+# D(1, 2) = sqrt(10) + 4: the closest pair is (0, 1) with distJoints = (1, 0).
+SIMILAR = [
+    [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]],
+    [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0]],
+    [[0.0, 3.0, 0.0], [0.0, 0.0, 4.0]],
+]
+
+
+@pytest.mark.parametrize(
+    ("variant", "epsilon", "expected"),
+    [
+        ("paper", 0.5, -0.5),  # distPenalize = (1, 0): -(1^2 + 0) / 2
+        ("paper", 2.0, 0.0),  # both joints closer than epsilon: nothing penalised
+        ("hinge", 0.5, 0.125),  # (relu(-0.5)^2 + relu(0.5)^2) / 2
+        ("hinge", 2.0, 2.5),  # (1^2 + 2^2) / 2
+    ],
+)
+def test_similarity_loss_values_on_the_closest_pair(
+    variant: str, epsilon: float, expected: float
+) -> None:
+    for order in ([0, 1, 2], [2, 0, 1], [1, 2, 0]):  # the pair is found wherever it sits
+        pred = _samples(*(SIMILAR[i] for i in order))
+        loss = similarity_loss(pred, epsilon=epsilon, variant=variant)
+        assert loss.item() == pytest.approx(expected)
+
+
+def test_similarity_loss_sums_over_time_and_averages_over_batch() -> None:
+    # Samples k * (1, 1, 1) at both of T = 2 frames, one joint: every pair's distJoints is
+    # at least 2 sqrt(3) ~ 3.46 (pair (0, 1) or (1, 2)).
+    steps = torch.arange(3, dtype=torch.float64)[:, None, None, None].expand(3, 2, 1, 3)
+    far = steps[None]  # (1, 3, 2, 1, 3)
+    assert similarity_loss(far, epsilon=3.0, variant="hinge").item() == 0.0
+    expected = (4.0 - 2 * math.sqrt(3)) ** 2
+    assert similarity_loss(far, epsilon=4.0, variant="hinge").item() == pytest.approx(expected)
+    # A second, collapsed item (all samples equal) adds epsilon^2 = 16; the mean is taken.
+    batch = torch.cat([far, torch.zeros_like(far)])
+    loss = similarity_loss(batch, epsilon=4.0, variant="hinge")
+    assert loss.item() == pytest.approx((expected + 16) / 2)
+    assert similarity_loss(far, epsilon=3.0, variant="paper").item() == pytest.approx(-12.0)
+
+
+def test_hinge_similarity_gradient_pushes_the_closest_pair_apart() -> None:
+    pred = _samples(*SIMILAR).requires_grad_(True)
+    similarity_loss(pred, epsilon=2.0, variant="hinge").backward()
+    # Descending moves sample 1's first joint away from sample 0's along +x.
+    assert pred.grad[0, 1, 0, 0, 0] < 0 < pred.grad[0, 0, 0, 0, 0]
+    assert torch.all(pred.grad[0, 2] == 0)
+
+
+def test_similarity_loss_rejects_bad_arguments() -> None:
+    pred = _samples(*SIMILAR)
+    with pytest.raises(ValueError, match="paper.*hinge"):
+        similarity_loss(pred, epsilon=1.0, variant="mse")
+    with pytest.raises(ValueError, match="at least 2 samples"):
+        similarity_loss(pred[:, :1], epsilon=1.0)
+
+
+def test_bone_length_loss_is_zero_on_the_ground_truth() -> None:
+    torch.manual_seed(0)
+    target = torch.randn(2, 4, H36M_17.num_joints, 3)
+    target[:, :, 0] = 0.0  # hip-relative, root at zero
+    pred = target[:, None].expand(-1, 3, -1, -1, -1)
+    assert bone_length_loss(pred, target, H36M_17.bones).item() == pytest.approx(0.0, abs=1e-10)
+
+
+def test_bone_length_loss_on_a_scaled_chain() -> None:
+    # Chain 0 -> 1 -> 2 over T = 2 frames: bone (1, 0) has lengths 1 and 3 (mean 2), bone
+    # (2, 1) has length 2 in both frames (mean 2).
+    target = torch.tensor(
+        [[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 2.0, 0.0]],
+         [[0.0, 0.0, 0.0], [3.0, 0.0, 0.0], [3.0, 2.0, 0.0]]],
+        dtype=torch.float64,
+    )[None]  # (1, 2, 3, 3)
+    # Two samples, scaled by 1.5 and 0.5: errors (1, 1) and (-1, -1) -> 2 + 2 = 4.
+    pred = torch.stack([1.5 * target, 0.5 * target], dim=1)
+    assert bone_length_loss(pred, target, [(1, 0), (2, 1)]).item() == pytest.approx(4.0)
+    # Batch mean: a second, exact item halves it.
+    pred2 = torch.cat([pred, target[:, None].expand(-1, 2, -1, -1, -1)])
+    loss = bone_length_loss(pred2, torch.cat([target, target]), [(1, 0), (2, 1)])
+    assert loss.item() == pytest.approx(2.0)
+
+
+def test_critic_and_generator_losses() -> None:
+    real, fake = torch.tensor([1.0, 3.0]), torch.tensor([0.0, 2.0])
+    assert critic_loss(real, fake).item() == pytest.approx(1.0 - 2.0)
+    assert generator_adversarial_loss(fake).item() == pytest.approx(-1.0)
+
+
+def test_gradient_penalty_of_a_linear_critic() -> None:
+    # f(x) = <w, x> has gradient w everywhere: penalty (||w|| - 1)^2 = (3 - 1)^2 = 4, and
+    # d penalty / d w = 2 (||w|| - 1) w / ||w||.
+    w = torch.tensor([[1.0, 2.0, 2.0]], dtype=torch.float64, requires_grad=True)  # (T=1, D=3)
+    real = torch.randn(5, 1, 3, dtype=torch.float64)
+    fake = torch.randn(5, 1, 3, dtype=torch.float64)
+    penalty = gradient_penalty(lambda x: (x * w).sum(dim=(1, 2)), real, fake)
+    assert penalty.item() == pytest.approx(4.0)
+    penalty.backward()
+    assert torch.allclose(w.grad, 2 * (3 - 1) * w.detach() / 3)
+
+
+def test_gradient_penalty_interpolates_per_item() -> None:
+    # f(x) = ||x||^2 / 2 has gradient x: the penalty is the mean of (||x_bar|| - 1)^2.
+    real = torch.randn(4, 2, 3, dtype=torch.float64)
+    fake = torch.randn(4, 2, 3, dtype=torch.float64)
+    penalty = gradient_penalty(
+        lambda x: 0.5 * x.pow(2).sum(dim=(1, 2)),
+        real,
+        fake,
+        generator=torch.Generator().manual_seed(7),
+    )
+    alpha = torch.rand(4, generator=torch.Generator().manual_seed(7), dtype=torch.float64)
+    alpha = alpha[:, None, None]
+    mixed = alpha * real + (1 - alpha) * fake
+    expected = (mixed.flatten(1).norm(dim=1) - 1).pow(2).mean()
+    assert penalty.item() == pytest.approx(expected.item())

@@ -1,0 +1,251 @@
+"""Shapes, teacher forcing, gradients and a tiny overfit of the DMMGAN networks."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import torch
+
+from dmmgan.losses import best_of_n_loss, best_sample_index, critic_loss, gradient_penalty
+from dmmgan.model import DMMGAN, Critic, ModelConfig
+
+
+@pytest.fixture(autouse=True, scope="module")
+def single_thread():
+    """These models are tiny: one thread avoids OpenMP spin-waits on a shared, busy CPU."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(autouse=True)
+def seed() -> None:
+    torch.manual_seed(0)
+
+
+TINY = dict(
+    d_model=16, num_heads=2, num_layers=1, feedforward_dim=32, prior_dim=8, gru_hidden=32,
+    hip_d_model=8, hip_gru_hidden=16, critic_d_model=16, critic_layers=1, dropout=0.0,
+)
+
+
+def tiny_config(**overrides: object) -> ModelConfig:
+    return ModelConfig(**{**TINY, "observed_frames": 3, "predicted_frames": 4, **overrides})
+
+
+def observed(config: ModelConfig, batch: int, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+    generator = torch.Generator().manual_seed(seed)
+    pose = torch.randn(batch, config.observed_frames, config.pose_dim, generator=generator)
+    hip = torch.randn(batch, config.observed_frames, 3, generator=generator)
+    return pose, hip
+
+
+@pytest.mark.parametrize("num_samples", [1, 3, 10])
+@pytest.mark.parametrize("num_joints", [17, 15])
+@pytest.mark.parametrize("share_generators", [True, False])
+@pytest.mark.parametrize("use_pose_for_hip", [True, False])
+def test_output_shapes(
+    num_samples: int, num_joints: int, share_generators: bool, use_pose_for_hip: bool
+) -> None:
+    config = tiny_config(
+        num_samples=num_samples, num_joints=num_joints,
+        share_generators=share_generators, use_pose_for_hip=use_pose_for_hip,
+    )
+    model = DMMGAN(config)
+    obs_pose, obs_hip = observed(config, batch=2)
+    pose, hip = model(obs_pose, obs_hip)
+    P = (num_joints - 1) * 3
+    assert pose.shape == (2, num_samples, 4, P)
+    assert hip.shape == (2, num_samples, 4, 3)
+    assert model.predict_hip(obs_hip, torch.randn(2, 1, 4, P)).shape == (2, 1, 4, 3)
+    index = torch.tensor([0, num_samples - 1])
+    forced = model.rollout_teacher_forced(obs_pose, torch.randn(2, 4, P), index, ratio=0.5)
+    assert forced.shape == (2, 4, P)
+    critic = Critic(config)
+    motion = torch.cat([pose[:, 0], hip[:, 0]], dim=-1)
+    history = torch.cat([obs_pose, obs_hip], dim=-1)
+    assert critic(history, motion).shape == (2,)
+
+
+def test_default_protocols_shapes() -> None:
+    fifty_hz = ModelConfig(observed_frames=25, predicted_frames=100, num_samples=50)
+    protocols = (ModelConfig(), fifty_hz)
+    for config in protocols:
+        model = DMMGAN(config).eval()
+        obs_pose, obs_hip = observed(config, batch=1)
+        with torch.inference_mode():
+            pose, hip = model(obs_pose, obs_hip)
+        assert pose.shape == (1, config.num_samples, config.predicted_frames, 48)
+        assert hip.shape == (1, config.num_samples, config.predicted_frames, 3)
+
+
+@pytest.mark.parametrize("share_generators", [True, False])
+def test_batch_items_are_independent(share_generators: bool) -> None:
+    config = tiny_config(num_samples=3, share_generators=share_generators)
+    model = DMMGAN(config).eval()
+    obs_pose, obs_hip = observed(config, batch=3)
+    pose, hip = model(obs_pose, obs_hip)
+    for b in range(3):
+        pose_b, hip_b = model(obs_pose[b : b + 1], obs_hip[b : b + 1])
+        torch.testing.assert_close(pose_b[0], pose[b])
+        torch.testing.assert_close(hip_b[0], hip[b])
+
+
+def test_samples_differ_without_random_input() -> None:
+    config = tiny_config(num_samples=3)
+    model = DMMGAN(config).eval()
+    obs_pose, obs_hip = observed(config, batch=1)
+    first, second = model(obs_pose, obs_hip), model(obs_pose, obs_hip)
+    torch.testing.assert_close(first, second)  # deterministic: the priors are learned
+    pose, hip = first
+    assert not torch.allclose(pose[0, 0], pose[0, 1])
+    assert not torch.allclose(hip[0, 0], hip[0, 1])  # each pose sample gets its own hip
+
+
+def test_hip_only_ignores_the_pose() -> None:
+    config = tiny_config(num_samples=3, use_pose_for_hip=False)
+    model = DMMGAN(config).eval()
+    obs_pose, obs_hip = observed(config, batch=2)
+    _, hip = model(obs_pose, obs_hip)
+    torch.testing.assert_close(hip, hip[:, :1].expand_as(hip))
+    future = torch.randn(2, 2, 4, config.pose_dim)
+    torch.testing.assert_close(model.predict_hip(obs_hip, future), hip[:, :2])
+
+
+@pytest.mark.parametrize("share_generators", [True, False])
+def test_teacher_forcing_ratio_zero_reproduces_the_free_rollout(share_generators: bool) -> None:
+    config = tiny_config(num_samples=3, share_generators=share_generators)
+    model = DMMGAN(config).eval()
+    obs_pose, obs_hip = observed(config, batch=3)
+    pose, _ = model(obs_pose, obs_hip)
+    index = torch.tensor([2, 0, 2])
+    teacher = torch.randn(3, 4, config.pose_dim)
+    forced = model.rollout_teacher_forced(obs_pose, teacher, index, ratio=0.0)
+    torch.testing.assert_close(forced, pose[torch.arange(3), index])
+
+
+@pytest.mark.parametrize("share_generators", [True, False])
+def test_teacher_forcing_ratio_one_feeds_the_ground_truth(share_generators: bool) -> None:
+    config = tiny_config(num_samples=3, share_generators=share_generators)
+    model = DMMGAN(config).eval()
+    obs_pose, _ = observed(config, batch=2)
+    index = torch.tensor([1, 2])
+    teacher = torch.randn(2, 4, config.pose_dim)
+    changed = teacher.clone()
+    changed[:, 1] += 1.0  # ground-truth frame 1 is the input of step 2
+    forced = model.rollout_teacher_forced(obs_pose, teacher, index, ratio=1.0)
+    forced_changed = model.rollout_teacher_forced(obs_pose, changed, index, ratio=1.0)
+    torch.testing.assert_close(forced[:, :2], forced_changed[:, :2])  # steps 0 and 1 precede it
+    assert not torch.allclose(forced[:, 2:], forced_changed[:, 2:])
+    # With zero residuals (heads zeroed), each step outputs exactly the pose it was fed.
+    with torch.no_grad():
+        for generator in model.pose_module.generators:
+            generator.head.weight.zero_()
+            generator.head.bias.zero_()
+    forced = model.rollout_teacher_forced(obs_pose, teacher, index, ratio=1.0)
+    torch.testing.assert_close(forced[:, 0], obs_pose[:, -1])
+    torch.testing.assert_close(forced[:, 1:], teacher[:, :-1])
+
+
+def test_teacher_forcing_is_reproducible_with_a_generator() -> None:
+    config = tiny_config(num_samples=2)
+    model = DMMGAN(config).eval()
+    obs_pose, _ = observed(config, batch=8)
+    teacher, index = torch.randn(8, 4, config.pose_dim), torch.zeros(8, dtype=torch.long)
+    runs = [
+        model.rollout_teacher_forced(
+            obs_pose, teacher, index, ratio=0.5, generator=torch.Generator().manual_seed(3)
+        )
+        for _ in range(2)
+    ]
+    torch.testing.assert_close(runs[0], runs[1])
+    with pytest.raises(ValueError, match="ratio"):
+        model.rollout_teacher_forced(obs_pose, teacher, index, ratio=1.5)
+
+
+@pytest.mark.parametrize("detach", [True, False])
+def test_detach_pose_for_hip(detach: bool) -> None:
+    config = tiny_config(num_samples=2, detach_pose_for_hip=detach)
+    model = DMMGAN(config)
+    obs_pose, obs_hip = observed(config, batch=2)
+    _, hip = model(obs_pose, obs_hip)
+    hip.pow(2).sum().backward()
+    pose_grads = [p.grad for p in model.pose_module.parameters()]
+    assert all(g is None for g in pose_grads) == detach
+    assert all(p.grad is not None for p in model.hip_module.parameters())
+
+
+def test_critic_gradient_penalty_backpropagates() -> None:
+    config = tiny_config(num_samples=2)
+    model, critic = DMMGAN(config), Critic(config)
+    obs_pose, obs_hip = observed(config, batch=3)
+    pose, hip = model(obs_pose, obs_hip)
+    history = torch.cat([obs_pose, obs_hip], dim=-1)
+    fake = torch.cat([pose[:, 0], hip[:, 0]], dim=-1).detach()
+    real = torch.randn_like(fake)
+    loss = critic_loss(critic(history, real), critic(history, fake))
+    loss = loss + 10.0 * gradient_penalty(lambda future: critic(history, future), real, fake)
+    loss.backward()
+    grads = [p.grad for p in critic.parameters()]
+    assert all(g is not None and torch.isfinite(g).all() for g in grads)
+
+
+def test_wrong_shapes_are_rejected() -> None:
+    config = tiny_config()
+    model = DMMGAN(config)
+    obs_pose, obs_hip = observed(config, batch=2)
+    with pytest.raises(ValueError, match="observed_pose"):
+        model(obs_pose[:, 1:], obs_hip)
+    with pytest.raises(ValueError, match="observed_hip"):
+        model(obs_pose, obs_hip[:1])
+    with pytest.raises(ValueError, match="future_pose"):
+        model.predict_hip(obs_hip, torch.randn(2, 1, 5, config.pose_dim))
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"d_model": 30, "num_heads": 4}, "divisible"),
+        ({"num_samples": 0}, "num_samples"),
+        ({"num_joints": 1}, "num_joints"),
+        ({"dropout": 1.0}, "dropout"),
+        ({"gru_hidden": -3}, "gru_hidden"),
+    ],
+)
+def test_config_validation(overrides: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        ModelConfig(**overrides)
+
+
+def test_config_properties() -> None:
+    config = ModelConfig(num_joints=15)
+    assert (config.pose_dim, config.motion_dim) == (42, 45)
+    assert dataclasses.replace(config, num_samples=3).num_samples == 3
+
+
+def test_tiny_model_overfits_one_batch() -> None:
+    config = tiny_config(num_joints=5, num_samples=2)
+    model = DMMGAN(config)
+    obs_pose, obs_hip = observed(config, batch=4)
+    generator = torch.Generator().manual_seed(1)
+    future_pose = torch.randn(4, 4, config.pose_dim, generator=generator)
+    future_hip = torch.randn(4, 4, 3, generator=generator)
+    optimiser = torch.optim.Adam(model.parameters(), lr=1e-2)
+
+    def loss_fn() -> torch.Tensor:
+        pose, _ = model(obs_pose, obs_hip)
+        target = future_pose.view(4, 4, -1, 3)
+        index = best_sample_index(pose.view(4, 2, 4, -1, 3), target)
+        hip = model.predict_hip(obs_hip, future_pose[:, None])
+        hip_loss = best_of_n_loss(hip, future_hip, torch.zeros_like(index))
+        return best_of_n_loss(pose, future_pose, index) + hip_loss
+
+    initial = loss_fn().item()
+    for _ in range(200):
+        optimiser.zero_grad()
+        loss = loss_fn()
+        loss.backward()
+        optimiser.step()
+    assert loss_fn().item() < 0.1 * initial
