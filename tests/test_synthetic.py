@@ -114,8 +114,9 @@ def test_walking_moves_the_hip_over_the_floor(archive: dict[str, np.ndarray]) ->
     assert max(displacement.values()) > 1.0
     walking = [key for key in archive if "/Walking" in key]
     assert all(displacement[key] > 1.0 for key in walking)
-    path = [np.linalg.norm(np.diff(archive[key][:, 0, :2], axis=0), axis=-1).sum() for key in walking]
-    assert min(path) > 5.0  # metres walked in 30 s
+    for key in walking:
+        path = np.linalg.norm(np.diff(archive[key][:, 0, :2], axis=0), axis=-1).sum()
+        assert path > 5.0, key  # metres walked in 30 s
 
 
 def _canonical_windows(

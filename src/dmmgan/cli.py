@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from dmmgan.checkpoint import CheckpointError
 from dmmgan.data import DataError, load_archive
 from dmmgan.protocols import PROTOCOLS, get_protocol
 from dmmgan.windows import SPLITS, make_windows
@@ -70,6 +71,23 @@ def _evaluate(args: argparse.Namespace) -> None:
         print(f"wrote {args.save_predictions}")
 
 
+def _train(args: argparse.Namespace) -> None:
+    from dmmgan.config import RunConfig
+    from dmmgan.train import train
+
+    config = RunConfig.from_file(args.config) if args.config else RunConfig()
+    overrides = {"variant": args.variant, "steps": args.steps, "minutes": args.minutes,
+                 "seed": args.seed}
+    for name, value in overrides.items():
+        if value is not None:
+            setattr(config.train, name, value)
+    config.train.__post_init__()
+    archive = load_archive(args.data)
+    best = train(config, archive=archive, protocol=get_protocol(args.protocol), out=args.out,
+                 resume=args.resume)
+    print(f"best checkpoint: {best}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dmmgan", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -91,6 +109,18 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--save-predictions", help="write all predictions to this .npz")
     evaluate.add_argument("--batch-size", type=int, default=64)
     evaluate.set_defaults(run=_evaluate)
+
+    train = commands.add_parser("train", help="train DMMGAN (or an ablation)")
+    train.add_argument("--data", default="synthetic", help="an .npz archive, or 'synthetic'")
+    train.add_argument("--protocol", choices=list(PROTOCOLS), default="dmmgan")
+    train.add_argument("--out", required=True, help="the run folder, e.g. runs/NAME")
+    train.add_argument("--variant", choices=["dmmgan", "mmgan", "hip-only"])
+    train.add_argument("--config", help="a TOML file with [model], [train] and [split] tables")
+    train.add_argument("--steps", type=int, help="training steps (default: the config's)")
+    train.add_argument("--minutes", type=float, help="stop after this many minutes of training")
+    train.add_argument("--seed", type=int)
+    train.add_argument("--resume", action="store_true", help="continue the run in --out")
+    train.set_defaults(run=_train)
     return parser
 
 
@@ -98,7 +128,7 @@ def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
     try:
         args.run(args)
-    except (DataError, FileNotFoundError, ValueError) as error:
+    except (CheckpointError, DataError, FileExistsError, FileNotFoundError, ValueError) as error:
         print(f"dmmgan: error: {error}", file=sys.stderr)
         raise SystemExit(2) from error
 

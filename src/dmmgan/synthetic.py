@@ -26,8 +26,9 @@ How a sequence is made:
   ``Crouching``, ``Waiting``, ``Mixed``) that only biases how often each behaviour is drawn.
   Sequence ``i`` of a subject gets action ``i % 6`` and trial number ``i // 6 + 1``.
 - **Trajectory.** The hip is placed so that the lower foot touches the floor and the
-  stance foot does not slide: walking, turning, sitting down and crouching move the hip
-  over the floor as the legs do.
+  stance foot (the lower one) stays put, up to a few centimetres from evening out the hip
+  speed over a step: walking, turning, sitting down and crouching move the hip over the
+  floor as the legs do.
 
 The archive depends only on ``seed`` (and the arguments): the same seed gives bit-identical
 arrays; each subject's body and sequences depend on the seed and the subject's name, not
@@ -131,8 +132,8 @@ def _fourier_fit(keys: Sequence[tuple[float, float]], harmonics: int = 5) -> np.
     return np.fft.rfft(samples)[: harmonics + 1] / len(phase)
 
 
-_ARMS_DOWN = dict(l_shoulder_abd=0.12, r_shoulder_abd=0.12, l_elbow=0.15, r_elbow=0.15)
-_STAND = _pose(r_knee=0.05, l_knee=0.05, **_ARMS_DOWN)
+_STAND = _pose(r_knee=0.05, l_knee=0.05, l_shoulder_abd=0.12, r_shoulder_abd=0.12, l_elbow=0.15,
+               r_elbow=0.15)
 _SIT = _pose(
     spine_pitch=0.1, r_hip_flex=1.5, l_hip_flex=1.5, r_hip_abd=0.12, l_hip_abd=0.12,
     r_knee=1.45, l_knee=1.45, l_shoulder_flex=0.35, r_shoulder_flex=0.35,
@@ -211,11 +212,14 @@ def _subject_offsets(rng: np.random.Generator) -> np.ndarray:
 
 
 def _sequence(
-    rng: np.random.Generator, weights: Sequence[float], offsets: np.ndarray, frames: int, fps: float
+    rng: np.random.Generator, weights: Sequence[float], offsets: np.ndarray, frames: int,
+    fps: float,
 ) -> np.ndarray:
-    """Global joint positions ``(frames, 17, 3)`` float32 of one random sequence."""
+    """Global joint positions ``(frames, 17, 3)`` float32 of one random sequence, drawing
+    behaviours with relative ``weights`` (in ``_BEHAVIOURS`` order) on bones ``offsets``."""
     controls = _controls(rng, np.asarray(weights), frames, fps)
-    dofs = controls[:, :_D] + _gait(controls, fps) + _wave(controls, fps) + _idle(rng, frames, fps)
+    dofs = controls[:, :_D] + _gait(controls, fps) + _wave(controls, fps)
+    dofs += _idle(rng, frames, fps)
     heading = rng.uniform(-np.pi, np.pi) + np.cumsum(controls[:, _YAW_RATE]) / fps
     dofs[:, _DOF["pelvis_yaw"]] += heading
     angles = np.zeros((frames, H36M_17.num_joints, 3))
@@ -225,8 +229,8 @@ def _sequence(
 
 
 def _controls(rng: np.random.Generator, weights: np.ndarray, frames: int, fps: float) -> np.ndarray:
-    """Control channels ``(frames, C)`` of a chain of random behaviour segments, each blended
-    into the next over ``_BLEND_SECONDS``."""
+    """Control channels ``(frames, _NUM_CONTROLS)`` of a chain of random behaviour segments,
+    each blended into the next over ``_BLEND_SECONDS``."""
     blend = max(1, round(_BLEND_SECONDS * fps))
     fade_in = _smoothstep(np.arange(blend) / blend)[:, None]
     seated = False
@@ -247,8 +251,8 @@ def _controls(rng: np.random.Generator, weights: np.ndarray, frames: int, fps: f
 
 
 def _segment(name: str, rng: np.random.Generator, n: int, length: int, fps: float) -> np.ndarray:
-    """Controls ``(length, C)`` of one behaviour lasting ``n`` frames; the ``length - n`` frames
-    after it carry on its end state, for blending into the next segment."""
+    """Controls ``(length, _NUM_CONTROLS)`` of one behaviour lasting ``n`` frames; the
+    ``length - n`` frames after it carry on its end state, for blending into the next one."""
     t = np.arange(length) / fps
     duration = n / fps
     track = np.zeros((length, _NUM_CONTROLS))
@@ -344,7 +348,8 @@ def _forward_kinematics(angles: np.ndarray, offsets: np.ndarray) -> np.ndarray:
 
 def _euler_to_matrix(angles: np.ndarray) -> np.ndarray:
     """Rotation matrices ``(..., 3, 3)`` ``Rz @ Ry @ Rx`` from angles ``(..., 3)`` about x, y, z."""
-    (cx, cy, cz), (sx, sy, sz) = np.moveaxis(np.cos(angles), -1, 0), np.moveaxis(np.sin(angles), -1, 0)
+    cx, cy, cz = np.moveaxis(np.cos(angles), -1, 0)
+    sx, sy, sz = np.moveaxis(np.sin(angles), -1, 0)
     return np.stack(
         [
             np.stack([cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx], axis=-1),
@@ -363,8 +368,8 @@ def _root_trajectory(relative: np.ndarray, fps: float) -> np.ndarray:
     right_weight = 0.5 * (1 - np.tanh((feet[:, 0, 2] - feet[:, 1, 2]) / (2 * _STANCE_SOFTNESS)))
     stance_weights = np.stack([right_weight, 1 - right_weight], axis=1)[:, :, None]
     foot_steps = np.diff(feet[:, :, :2], axis=0, prepend=feet[:1, :, :2])
-    hip_steps = _moving_average(-(stance_weights * foot_steps).sum(axis=1), _HIP_SMOOTHING_SECONDS * fps)
-    hip_xy = np.cumsum(hip_steps, axis=0)
+    hip_steps = -(stance_weights * foot_steps).sum(axis=1)
+    hip_xy = np.cumsum(_moving_average(hip_steps, _HIP_SMOOTHING_SECONDS * fps), axis=0)
     hip_z = _ANKLE_HEIGHT - feet[:, :, 2].min(axis=1)
     return np.concatenate([hip_xy - hip_xy[0], hip_z[:, None]], axis=1)
 

@@ -1,0 +1,178 @@
+"""Typed run configuration: one dataclass per component, filled from a TOML file and flags.
+
+A file has up to three tables, ``[model]``, ``[train]`` and ``[split]``, whose keys are the
+fields of :class:`~dmmgan.model.ModelConfig`, :class:`TrainConfig` and
+:class:`~dmmgan.windows.SplitConfig`. An unknown table or key is an error. The frame counts,
+the number of samples, the joint count and ``use_pose_for_hip`` come from the protocol, the
+skeleton and the variant, so a file may not set them.
+
+>>> config = RunConfig.from_dict({"train": {"steps": 10}})
+>>> config.train.steps, config.train.variant
+(10, 'dmmgan')
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from dmmgan.losses import SIMILARITY_VARIANTS
+from dmmgan.model import ModelConfig
+from dmmgan.protocols import Protocol
+from dmmgan.skeleton import Skeleton
+from dmmgan.windows import SplitConfig
+
+VARIANTS = ("dmmgan", "mmgan", "hip-only")
+# ModelConfig fields that the protocol, the skeleton and the variant decide.
+DERIVED_MODEL_FIELDS = ("num_joints", "observed_frames", "predicted_frames", "num_samples",
+                        "use_pose_for_hip")
+
+
+class ConfigError(ValueError):
+    """A configuration file or value that cannot be used."""
+
+
+@dataclass
+class TrainConfig:
+    """The training loop's knobs. Defaults are the ones the reported runs used."""
+
+    # dmmgan: all five losses; mmgan: no similarity loss; hip-only: the hip module without
+    # the predicted-pose encoder (the paper's ablations).
+    variant: str = "dmmgan"
+    seed: int = 0
+    # The budget: whichever of steps and minutes runs out first (minutes=0: no time limit).
+    steps: int = 20_000
+    minutes: float = 0.0
+    batch_size: int = 64
+    # Adam with beta1 = 0.5, as usual for WGAN-GP; the generator's rate decays linearly to
+    # 10% over the budget, which steadies the best-of-N error at the end.
+    learning_rate: float = 1e-3
+    critic_learning_rate: float = 2e-4
+    gradient_clip: float = 1.0
+    # Loss weights. The best-of-N MSE (normalised units) is the main signal; the others shape it.
+    best_weight: float = 1.0
+    hip_weight: float = 1.0
+    teacher_forcing_weight: float = 0.5
+    # Chance that a step of the teacher-forced roll-out of the best sample gets the ground truth.
+    teacher_forcing_ratio: float = 0.5
+    bone_weight: float = 0.1
+    adversarial_weight: float = 0.01
+    gradient_penalty_weight: float = 10.0
+    # Random samples per history that the critic judges (all N is costly for N = 50).
+    critic_samples: int = 2
+    # Similarity loss: per-joint distance between the closest pair of samples, as a mean per
+    # predicted frame in metres (the threshold on the paper's sum over frames is this times
+    # T_pred); applied for the first similarity_fraction of the budget (the paper's M steps).
+    similarity_variant: str = "hinge"
+    similarity_weight: float = 1.0
+    similarity_epsilon: float = 0.25
+    similarity_fraction: float = 0.6
+    # Rotating each training window about the vertical axis by a random angle.
+    augment_rotation: bool = False
+    log_every: int = 50
+    validate_every: int = 1000
+    checkpoint_every: int = 250
+    num_threads: int = 0  # 0: torch's default
+
+    def __post_init__(self) -> None:
+        if self.variant not in VARIANTS:
+            raise ConfigError(f"unknown variant {self.variant!r}; valid: {', '.join(VARIANTS)}")
+        if self.similarity_variant not in SIMILARITY_VARIANTS:
+            raise ConfigError(f"unknown similarity_variant {self.similarity_variant!r}; valid: "
+                              f"{', '.join(SIMILARITY_VARIANTS)}")
+        for name in ("steps", "batch_size", "log_every", "validate_every", "checkpoint_every",
+                     "critic_samples"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"train.{name} must be >= 1, got {getattr(self, name)}")
+        if self.minutes < 0:
+            raise ConfigError(f"train.minutes must be >= 0, got {self.minutes}")
+        if not 0.0 <= self.teacher_forcing_ratio <= 1.0:
+            raise ConfigError(f"train.teacher_forcing_ratio must be in [0, 1], got "
+                              f"{self.teacher_forcing_ratio}")
+
+    @property
+    def uses_similarity(self) -> bool:
+        return self.variant != "mmgan" and self.similarity_weight > 0
+
+
+@dataclass
+class RunConfig:
+    model: ModelConfig = field(default_factory=ModelConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    split: SplitConfig = field(default_factory=SplitConfig)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "RunConfig":
+        unknown = set(data) - {"model", "train", "split"}
+        if unknown:
+            raise ConfigError(f"unknown config table(s) {sorted(unknown)}; valid: model, train, split")
+        model = dict(data.get("model", {}))
+        derived = set(model) & set(DERIVED_MODEL_FIELDS)
+        if derived:
+            raise ConfigError(f"model.{sorted(derived)[0]} is set by the protocol, skeleton or variant; "
+                              "remove it from the config")
+        return cls(model=_build(ModelConfig, model, "model"),
+                   train=_build(TrainConfig, data.get("train", {}), "train"),
+                   split=_build(SplitConfig, data.get("split", {}), "split"))
+
+    @classmethod
+    def from_resolved(cls, data: dict[str, Any]) -> "RunConfig":
+        """Rebuild a config saved by :meth:`to_dict` after :meth:`resolved`."""
+        model = {key: value for key, value in data.get("model", {}).items()
+                 if key not in DERIVED_MODEL_FIELDS}
+        return cls.from_dict({**data, "model": model})
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> "RunConfig":
+        try:
+            data = tomllib.loads(Path(path).read_text())
+        except tomllib.TOMLDecodeError as error:
+            raise ConfigError(f"config {str(path)!r} is not valid TOML: {error}") from error
+        return cls.from_dict(data)
+
+    def resolved(self, protocol: Protocol, skeleton: Skeleton) -> "RunConfig":
+        """The config with the protocol's and skeleton's sizes and the variant applied."""
+        model = dataclasses.replace(
+            self.model, num_joints=skeleton.num_joints, observed_frames=protocol.observed_frames,
+            predicted_frames=protocol.predicted_frames, num_samples=protocol.num_samples,
+            use_pose_for_hip=self.train.variant != "hip-only")
+        return dataclasses.replace(self, model=model)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"model": asdict(self.model), "train": asdict(self.train), "split": asdict(self.split)}
+
+    def to_toml(self) -> str:
+        """A file that :meth:`from_file` reads back; derived fields are shown as comments."""
+        lines = []
+        for table, values in self.to_dict().items():
+            lines.append(f"[{table}]")
+            for key, value in values.items():
+                derived = table == "model" and key in DERIVED_MODEL_FIELDS
+                lines.append(f"{'# (derived) ' if derived else ''}{key} = {_toml_value(value)}")
+            lines.append("")
+        return "\n".join(lines)
+
+
+def _build(kind: type, values: dict[str, Any], table: str) -> Any:
+    names = {f.name for f in dataclasses.fields(kind)}
+    unknown = set(values) - names
+    if unknown:
+        raise ConfigError(f"unknown key(s) {sorted(unknown)} in [{table}]; valid: {sorted(names)}")
+    converted = {key: tuple(value) if isinstance(value, list) else value for key, value in values.items()}
+    try:
+        return kind(**converted)
+    except (TypeError, ValueError) as error:
+        raise ConfigError(f"[{table}]: {error}") from error
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(item) for item in value) + "]"
+    if isinstance(value, str):
+        return f'"{value}"'
+    return repr(value)

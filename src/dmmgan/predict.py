@@ -1,0 +1,126 @@
+"""The predictor: one obvious entry point from a checkpoint to N futures of global joints.
+
+>>> predictor = Predictor.from_checkpoint("runs/demo/best.pt")  # doctest: +SKIP
+>>> prediction = predictor(history)  # history (T_obs, J, 3) metres, z up  # doctest: +SKIP
+>>> prediction.joints.shape  # (N, T_pred, J, 3)  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from dmmgan.checkpoint import CheckpointError, load_checkpoint, load_state
+from dmmgan.config import ConfigError, RunConfig
+from dmmgan.data import DataError, validate_sequence
+from dmmgan.model import DMMGAN
+from dmmgan.protocols import Protocol
+from dmmgan.representation import Normalizer
+from dmmgan.skeleton import Skeleton
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """N predicted futures. ``...`` is the batch shape of the history (empty for one history).
+
+    - ``joints (..., N, T_pred, J, 3)``: global joint positions, metres;
+    - ``hip (..., N, T_pred, 3)``: the global hip (root) position;
+    - ``pose (..., N, T_pred, J, 3)``: joints relative to the hip (root row is zero);
+    - ``times (T_pred,)``: seconds after the last observed frame; ``fps``: the model's rate.
+    """
+
+    joints: np.ndarray
+    hip: np.ndarray
+    pose: np.ndarray
+    times: np.ndarray
+    fps: float
+
+
+class Predictor:
+    """A trained DMMGAN with its normalisation, protocol and skeleton.
+
+    ``stats`` holds the normalisation statistics as tensors on ``device``. The model is used in
+    whatever mode it is in; :meth:`from_checkpoint` puts it in eval mode.
+    """
+
+    def __init__(self, *, model: DMMGAN, normalizer: Normalizer, protocol: Protocol,
+                 skeleton: Skeleton, device: str | torch.device = "cpu") -> None:
+        self.device = torch.device(device)
+        self.model = model.to(self.device)
+        self.normalizer = normalizer
+        self.protocol = protocol
+        self.skeleton = skeleton
+        stats = normalizer.to_arrays()
+        self.stats = {name: torch.from_numpy(value).to(self.device) for name, value in stats.items()}
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, device: str | torch.device = "cpu") -> "Predictor":
+        content = load_checkpoint(path)
+        try:
+            config = RunConfig.from_resolved(content["config"])
+            protocol = Protocol.from_dict(content["protocol"])
+            skeleton = Skeleton.from_dict(content["skeleton"])
+            normalizer = Normalizer.from_arrays(
+                {name: value.numpy() for name, value in content["normalizer"].items()})
+        except (ConfigError, KeyError, TypeError, ValueError) as error:
+            raise CheckpointError(f"checkpoint {str(path)!r} has an unusable description: {error}") from error
+        model = DMMGAN(config.resolved(protocol, skeleton).model)
+        load_state(model, content["model"], what="model", path=path)
+        model.eval()
+        return cls(model=model, normalizer=normalizer, protocol=protocol, skeleton=skeleton,
+                   device=device)
+
+    def encode(self, history: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Global ``history (B, T_obs, J, 3)`` -> normalised ``pose (B, T_obs, P)`` and
+        ``hip (B, T_obs, 3)`` (relative to the hip at the last frame)."""
+        s = self.stats
+        pose = (history[:, :, 1:] - history[:, :, :1]).flatten(2)
+        hip = history[:, :, 0] - history[:, -1:, 0]
+        return (pose - s["pose_mean"]) / s["pose_std"], (hip - s["hip_mean"]) / s["hip_std"]
+
+    def decode(self, pose: torch.Tensor, hip: torch.Tensor, origin: torch.Tensor) -> torch.Tensor:
+        """Normalised ``pose (B, N, T, P)``, ``hip (B, N, T, 3)`` and the last observed hip
+        ``origin (B, 3)`` -> global joints ``(B, N, T, J, 3)``."""
+        s = self.stats
+        root = hip * s["hip_std"] + s["hip_mean"] + origin[:, None, None]
+        relative = (pose * s["pose_std"] + s["pose_mean"]).unflatten(-1, (-1, 3))
+        return torch.cat([root[..., None, :], relative + root[..., None, :]], dim=-2)
+
+    @torch.inference_mode()
+    def predict_numpy(self, observed: np.ndarray) -> np.ndarray:
+        """``observed (B, T_obs, J, 3)`` -> ``(B, N, T_pred, J, 3)``: the evaluation interface."""
+        history = torch.as_tensor(np.asarray(observed, dtype=np.float32), device=self.device)
+        pose, hip = self.model(*self.encode(history))
+        return self.decode(pose, hip, history[:, -1, 0]).cpu().numpy()
+
+    def __call__(self, history: np.ndarray | torch.Tensor) -> Prediction:
+        """``history (T_obs, J, 3)`` or ``(B, T_obs, J, 3)``, global, metres, at ``protocol.fps``.
+
+        Only the last ``T_obs`` frames are used; fewer is an error.
+        """
+        array = history.detach().cpu().numpy() if isinstance(history, torch.Tensor) else np.asarray(history)
+        single = array.ndim == 3
+        batch = array[None] if single else array
+        needed = self.protocol.observed_frames
+        if batch.ndim != 4:
+            raise ValueError(f"history must have shape (T_obs, J, 3) or (B, T_obs, J, 3), got {array.shape}")
+        if batch.shape[1] < needed:
+            raise ValueError(f"history has {batch.shape[1]} frames; the model needs the last "
+                             f"{needed} ({needed / self.protocol.fps:g} s at {self.protocol.fps:g} FPS)")
+        batch = batch[:, -needed:]
+        try:
+            for index, item in enumerate(batch):
+                validate_sequence(f"history/{index}", item, self.skeleton)
+        except DataError as error:
+            raise ValueError(str(error).replace("sequence 'history/", "history item '")) from error
+        joints = self.predict_numpy(batch)
+        if single:
+            joints = joints[0]
+        hip = joints[..., 0, :]
+        times = np.arange(1, self.protocol.predicted_frames + 1) / self.protocol.fps
+        return Prediction(joints=joints, hip=hip, pose=joints - joints[..., :1, :], times=times,
+                          fps=self.protocol.fps)
+

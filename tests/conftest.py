@@ -1,0 +1,82 @@
+"""Shared fixtures: the real Human3.6M file (optional), a tiny 15-joint skeleton, and tiny
+synthetic archives for any skeleton."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dmmgan.skeleton import Skeleton
+
+H36M_ENV = "DMMGAN_H36M"
+
+# A 15-joint body: legs 1-6, spine 7-8, head 9 and nose 14, arms 10-13 (no wrists).
+SKELETON_15 = Skeleton(
+    name="tiny-15",
+    joint_names=("Hip", "RHip", "RKnee", "RFoot", "LHip", "LKnee", "LFoot", "Spine", "Thorax",
+                 "Head", "LShoulder", "LElbow", "RShoulder", "RElbow", "Nose"),
+    parents=(-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 8, 10, 8, 12, 9),
+    symmetry=((1, 4), (2, 5), (3, 6), (10, 12), (11, 13)),
+)
+
+SequencesFn = Callable[..., dict[str, np.ndarray]]
+
+
+@pytest.fixture(scope="session")
+def h36m_path() -> Path:
+    """The real flat Human3.6M archive named by ``$DMMGAN_H36M``; the test is skipped without it."""
+    value = os.environ.get(H36M_ENV)
+    if not value or not Path(value).is_file():
+        pytest.skip("set DMMGAN_H36M to the Human3.6M .npz (the flat motion archive) to run this test")
+    return Path(value)
+
+
+@pytest.fixture(scope="session")
+def h36m_archive(h36m_path: Path):
+    from dmmgan.data import load_archive
+
+    return load_archive(h36m_path)
+
+
+@pytest.fixture
+def skeleton_15() -> Skeleton:
+    return SKELETON_15
+
+
+def _rest_pose(skeleton: Skeleton, rng: np.random.Generator) -> np.ndarray:
+    """``(J, 3)``: each joint 0.1-0.4 m from its parent, hip 0.9 m above the floor."""
+    rest = np.zeros((skeleton.num_joints, 3))
+    rest[0] = [0.0, 0.0, 0.9]
+    for child, parent in skeleton.bones:
+        direction = rng.normal(size=3)
+        rest[child] = rest[parent] + rng.uniform(0.1, 0.4) * direction / np.linalg.norm(direction)
+    return rest
+
+
+def make_sequences(skeleton: Skeleton, *, lengths: dict[str, int], seed: int = 0) -> dict[str, np.ndarray]:
+    """``{key: (T, J, 3) float32}`` of smooth motion in metres: a rest pose plus a few centimetres
+    of smooth wiggle per joint, carried along a smooth random-walk hip trajectory."""
+    rng = np.random.default_rng(seed)
+    rest = _rest_pose(skeleton, rng)
+    sequences = {}
+    for key, frames in lengths.items():
+        acceleration = rng.normal(scale=2e-4, size=(frames, 3))
+        acceleration[:, 2] = 0.0
+        trajectory = np.cumsum(np.cumsum(acceleration, axis=0), axis=0)  # (T, 3)
+        t = np.arange(frames)[:, None, None] / 50.0
+        phase = rng.uniform(0, 2 * np.pi, size=(1, skeleton.num_joints, 3))
+        wiggle = 0.03 * np.sin(2 * np.pi * 0.7 * t + phase)
+        wiggle[:, 0] = 0.0
+        sequences[key] = (rest + wiggle + trajectory[:, None]).astype(np.float32)
+    return sequences
+
+
+@pytest.fixture
+def sequences_for() -> SequencesFn:
+    """``sequences_for(skeleton, lengths={"S1/Walking 1": 300, ...}, seed=0)`` -> a tiny archive dict."""
+    return make_sequences
+

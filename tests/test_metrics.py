@@ -1,0 +1,174 @@
+"""Metrics on hand-made arrays whose values are worked out by hand in the comments."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dmmgan.metrics import (
+    _pairwise_frame_distances,
+    ade,
+    apd,
+    fde,
+    frame_distances,
+    hip_errors,
+    horizon_errors,
+    multimodal_errors,
+    multimodal_groups,
+)
+
+
+def test_frame_distances() -> None:
+    true = np.array([[[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]]])  # (W=1, T=2, D=3)
+    pred = np.array([[[[3.0, 4.0, 0.0], [1.0, 1.0, 1.0]]]])  # (1, N=1, 2, 3)
+    assert frame_distances(pred, true).tolist() == [[[5.0, 0.0]]]
+
+
+def test_apd_by_hand() -> None:
+    # Window 0: three samples (T=2, D=3) a = 0, b with 3 and 4, c with 12:
+    # |a-b| = 5, |a-c| = 12, |b-c| = sqrt(9 + 16 + 144) = 13 -> mean 10.
+    # Window 1: three identical samples -> 0.
+    pred = np.zeros((2, 3, 2, 3))
+    pred[0, 1, 0, 0], pred[0, 1, 1, 1] = 3.0, 4.0
+    pred[0, 2, 0, 2] = 12.0
+    pred[1] = 7.25
+    np.testing.assert_allclose(apd(pred), [10.0, 0.0], atol=1e-6)
+
+
+def test_apd_uses_whole_flattened_sequences_not_per_frame_means() -> None:
+    # Two samples differing by 3 in frame 0 and 4 in frame 1: the whole-sequence distance is
+    # sqrt(9 + 16) = 5, not the per-frame mean (3 + 4) / 2 = 3.5.
+    pred = np.zeros((1, 2, 2, 3))
+    pred[0, 1, 0, 0], pred[0, 1, 1, 0] = 3.0, 4.0
+    np.testing.assert_allclose(apd(pred), [5.0])
+
+
+def test_apd_of_one_sample_is_zero() -> None:
+    pred = np.random.default_rng(0).normal(size=(3, 1, 2, 6))
+    result = apd(pred)
+    assert result.shape == (3,) and result.tolist() == [0.0, 0.0, 0.0]
+
+
+def test_apd_matches_a_direct_computation() -> None:
+    pred = np.random.default_rng(1).normal(size=(2, 4, 5, 6))
+    flat = pred.reshape(2, 4, -1)
+    pairs = [(i, j) for i in range(4) for j in range(i + 1, 4)]
+    expected = [np.mean([np.linalg.norm(flat[w, i] - flat[w, j]) for i, j in pairs]) for w in range(2)]
+    np.testing.assert_allclose(apd(pred), expected, rtol=1e-9)
+
+
+# W=1, N=2, T=2, D=3; the truth is [[1,1,1], [2,2,2]] and each sample is truth + offsets:
+#   sample 0: offsets [1,0,0], [3,4,0] -> distances 1, 5 -> ADE 3, FDE 5
+#   sample 1: offsets [0,4,0], [0,0,4] -> distances 4, 4 -> ADE 4, FDE 4
+# So ADE = 3 (sample 0) and FDE = 4 (sample 1): the two pick different samples.
+TRUE_POSE = np.array([[[1.0, 1.0, 1.0], [2.0, 2.0, 2.0]]])
+PRED_POSE = TRUE_POSE[:, None] + np.array([[[[1.0, 0.0, 0.0], [3.0, 4.0, 0.0]],
+                                            [[0.0, 4.0, 0.0], [0.0, 0.0, 4.0]]]])
+# Hip (truth 0): sample 0 at distances 3.5, 0.5 -> mean 2, final 0.5;
+#                sample 1 at distances 0, 1     -> mean 0.5, final 1.
+TRUE_HIP = np.zeros((1, 2, 3))
+PRED_HIP = np.array([[[[0.0, 3.5, 0.0], [0.0, 0.0, 0.5]],
+                      [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]]])
+
+
+def test_ade_and_fde_by_hand() -> None:
+    assert ade(PRED_POSE, TRUE_POSE).tolist() == [3.0]
+    assert fde(PRED_POSE, TRUE_POSE).tolist() == [4.0]
+
+
+def test_hip_errors_select_the_sample_by_pose() -> None:
+    # ade_hip: sample 0 (best pose ADE) -> 2. fde_hip: sample 1 (best pose FDE) -> 1.
+    # The hip's own best-of-N: min(2, 0.5) = 0.5 and min(0.5, 1) = 0.5.
+    errors = hip_errors(PRED_POSE, TRUE_POSE, PRED_HIP, TRUE_HIP)
+    assert {name: value.tolist() for name, value in errors.items()} == {
+        "ade_hip": [2.0], "fde_hip": [1.0], "ade_hip_best": [0.5], "fde_hip_best": [0.5]}
+
+
+def test_metrics_are_per_window() -> None:
+    # Window 1 is window 0 with its samples swapped and its hip shifted by (0, 0, 10) in both
+    # the truth and the samples: the same values, selected at other sample indices.
+    pred_pose = np.concatenate([PRED_POSE, PRED_POSE[:, ::-1]])
+    true_pose = np.concatenate([TRUE_POSE, TRUE_POSE])
+    pred_hip = np.concatenate([PRED_HIP, PRED_HIP[:, ::-1] + [0.0, 0.0, 10.0]])
+    true_hip = np.concatenate([TRUE_HIP, TRUE_HIP + [0.0, 0.0, 10.0]])
+    assert ade(pred_pose, true_pose).tolist() == [3.0, 3.0]
+    assert fde(pred_pose, true_pose).tolist() == [4.0, 4.0]
+    errors = hip_errors(pred_pose, true_pose, pred_hip, true_hip)
+    assert errors["ade_hip"].tolist() == [2.0, 2.0]
+    assert errors["fde_hip"].tolist() == [1.0, 1.0]
+
+
+def test_horizon_errors_by_hand() -> None:
+    # D = 6 (two joints), truth 0, W=1, N=2, T=2.
+    #   sample 0: frame 0 = [3,4,0 | 0,0,0] (6-D distance 5, joints 5 and 0), frame 1 = 0 -> ADE 2.5
+    #   sample 1: frame 0 = [0,0,2 | 0,0,2] (distance 2 sqrt 2, joints 2 and 2), frame 1 has
+    #             distance 3 -> ADE (2.83 + 3) / 2 = 2.91
+    # Frame 0: de = min(5, 2 sqrt 2) = 2 sqrt 2; mpjpe of sample 0 (best ADE) = (5 + 0) / 2 = 2.5.
+    # Frame 1: de = min(0, 3) = 0; mpjpe of sample 0 = 0.
+    true = np.zeros((1, 2, 6))
+    pred = np.zeros((1, 2, 2, 6))
+    pred[0, 0, 0, :3] = [3.0, 4.0, 0.0]
+    pred[0, 1, 0] = [0.0, 0.0, 2.0, 0.0, 0.0, 2.0]
+    pred[0, 1, 1, 2] = 3.0
+    at_0 = horizon_errors(pred, true, 0)
+    np.testing.assert_allclose(at_0["de"], [2 * np.sqrt(2)])
+    np.testing.assert_allclose(at_0["mpjpe"], [2.5])
+    at_1 = horizon_errors(pred, true, 1)
+    assert at_1["de"].tolist() == [0.0] and at_1["mpjpe"].tolist() == [0.0]
+
+
+def test_multimodal_groups_by_hand() -> None:
+    # Poses (D=3) at x = 0, 0.4 and 1.0: distances 0.4 (0-1), 0.6 (1-2), 1.0 (0-2).
+    poses = np.array([[0.0, 0.0, 0.0], [0.4, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    assert [g.tolist() for g in multimodal_groups(poses)] == [[0, 1], [0, 1], [2]]
+    assert [g.tolist() for g in multimodal_groups(poses, 0.7)] == [[0, 1], [0, 1, 2], [1, 2]]
+    assert [g.tolist() for g in multimodal_groups(poses, 2.0)] == [[0, 1, 2]] * 3
+    # A window is in its own group even when nothing is closer than the threshold.
+    assert [g.tolist() for g in multimodal_groups(poses, 0.0)] == [[0], [1], [2]]
+
+
+def test_multimodal_errors_by_hand() -> None:
+    # N=2 samples, M=2 members, T=2, D=3 (pose) and 3 (hip).
+    # Pose: s0 = [0, 0], s1 = [2, 2] (x only); m0 = [0, 1.5], m1 = [2, 2].
+    #   vs m0: s0 distances [0, 1.5] (ADE .75, FDE 1.5); s1 [2, .5] (ADE 1.25, FDE .5)
+    #          -> best ADE .75 by s0, best FDE .5 by s1
+    #   vs m1: s0 [2, 2]; s1 [0, 0] -> best ADE 0 and FDE 0, both by s1
+    #   mmade = (.75 + 0) / 2 = .375; mmfde = (.5 + 0) / 2 = .25
+    # Hip: h0 = 0, h1 = [0, (0, 0, 4)]; s0 = [(0, 2, 0), (0, 3, 0)], s1 = [0, (0, 0, 4)].
+    #   s0 vs h0: [2, 3] (mean 2.5, final 3);  s0 vs h1: [2, 5] (mean 3.5, final 5)
+    #   s1 vs h0: [0, 4] (mean 2, final 4);    s1 vs h1: [0, 0]
+    #   mmade_hip: m0 takes s0 (2.5), m1 takes s1 (0) -> 1.25
+    #   mmfde_hip: m0 takes s1 (4),   m1 takes s1 (0) -> 2.0
+    pred_pose = np.zeros((2, 2, 3))
+    pred_pose[1, :, 0] = 2.0
+    group_pose = np.zeros((2, 2, 3))
+    group_pose[0, 1, 0] = 1.5
+    group_pose[1, :, 0] = 2.0
+    pred_hip = np.array([[[0.0, 2.0, 0.0], [0.0, 3.0, 0.0]], [[0.0, 0.0, 0.0], [0.0, 0.0, 4.0]]])
+    group_hip = np.array([[[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]], [[0.0, 0.0, 0.0], [0.0, 0.0, 4.0]]])
+    errors = multimodal_errors(pred_pose, pred_hip, group_pose, group_hip)
+    assert set(errors) == {"mmade", "mmfde", "mmade_hip", "mmfde_hip"}
+    assert errors == pytest.approx({"mmade": 0.375, "mmfde": 0.25, "mmade_hip": 1.25,
+                                    "mmfde_hip": 2.0}, abs=1e-6)
+
+
+def test_multimodal_errors_of_a_group_of_one_equal_the_plain_metrics() -> None:
+    rng = np.random.default_rng(3)
+    pred_pose, true_pose = rng.normal(size=(1, 4, 3, 6)), rng.normal(size=(1, 3, 6))
+    pred_hip, true_hip = rng.normal(size=(1, 4, 3, 3)), rng.normal(size=(1, 3, 3))
+    errors = multimodal_errors(pred_pose[0], pred_hip[0], true_pose, true_hip)
+    hips = hip_errors(pred_pose, true_pose, pred_hip, true_hip)
+    np.testing.assert_allclose(errors["mmade"], ade(pred_pose, true_pose)[0], atol=1e-5)
+    np.testing.assert_allclose(errors["mmfde"], fde(pred_pose, true_pose)[0], atol=1e-5)
+    np.testing.assert_allclose(errors["mmade_hip"], hips["ade_hip"][0], atol=1e-5)
+    np.testing.assert_allclose(errors["mmfde_hip"], hips["fde_hip"][0], atol=1e-5)
+
+
+def test_pairwise_frame_distances_match_a_direct_norm() -> None:
+    rng = np.random.default_rng(4)
+    a = rng.normal(scale=0.3, size=(10, 20, 48)) + 0.5
+    b = rng.normal(scale=0.3, size=(7, 20, 48)) + 0.5
+    direct = np.linalg.norm(a[:, None] - b[None], axis=-1)  # (N, M, T)
+    result = _pairwise_frame_distances(a, b)
+    assert result.shape == (10, 7, 20)
+    np.testing.assert_allclose(result, direct, atol=1e-5)

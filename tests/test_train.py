@@ -1,0 +1,184 @@
+"""Training: checkpoints, resume after SIGKILL, configs, and bad checkpoints."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from dmmgan.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from dmmgan.config import ConfigError, RunConfig
+from dmmgan.data import load_archive
+from dmmgan.predict import Predictor
+from dmmgan.protocols import get_protocol
+from dmmgan.train import train
+
+TINY = """
+[model]
+d_model = 16
+num_heads = 2
+num_layers = 1
+feedforward_dim = 16
+prior_dim = 8
+gru_hidden = 16
+hip_d_model = 8
+hip_gru_hidden = 8
+critic_d_model = 16
+critic_layers = 1
+
+[train]
+batch_size = 8
+log_every = 1
+validate_every = 4
+checkpoint_every = 2
+num_threads = 1
+"""
+
+
+@pytest.fixture(scope="module")
+def archive():
+    return load_archive("synthetic")
+
+
+@pytest.fixture
+def tiny_config(tmp_path: Path) -> Path:
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    return path
+
+
+def _train_cli(out: Path, config: Path, steps: int, *extra: str) -> subprocess.Popen:
+    command = [sys.executable, "-m", "dmmgan.cli", "train", "--data", "synthetic", "--out", str(out),
+               "--config", str(config), "--steps", str(steps), *extra]
+    return subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+def _weights(path: Path) -> dict[str, torch.Tensor]:
+    return load_checkpoint(path)["model"]
+
+
+def test_checkpoint_round_trip_gives_identical_outputs(tmp_path, tiny_config, archive):
+    config = RunConfig.from_file(tiny_config)
+    config.train.steps = 3
+    best = train(config, archive=archive, protocol=get_protocol("dmmgan"), out=tmp_path / "run",
+                 progress=False)
+    predictor = Predictor.from_checkpoint(best)
+    history = archive.sequences["S9/Walking 1"][:25:5]  # 5 frames at 10 FPS
+    first, second = predictor(history), Predictor.from_checkpoint(best)(history)
+    assert first.joints.shape == (10, 20, 17, 3)
+    np.testing.assert_array_equal(first.joints, second.joints)
+    content = load_checkpoint(best)
+    for key in ("config", "protocol", "skeleton", "normalizer", "package_version", "state"):
+        assert key in content
+    assert content["protocol"]["name"] == "dmmgan"
+    assert (tmp_path / "run" / "config.toml").is_file()
+    saved = RunConfig.from_file(tmp_path / "run" / "config.toml")
+    assert saved.train.steps == 3 and saved.model.gru_hidden == 16
+
+
+def test_resume_after_sigkill_matches_an_uninterrupted_run(tmp_path, tiny_config):
+    steps = 16
+    reference = _train_cli(tmp_path / "reference", tiny_config, steps)
+    assert reference.wait(timeout=300) == 0, reference.stderr.read()
+
+    out = tmp_path / "killed"
+    process = _train_cli(out, tiny_config, steps)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline:
+        if (out / "last.pt").exists() and load_checkpoint(out / "last.pt")["state"]["step"] >= 4:
+            break
+        if process.poll() is not None:
+            pytest.fail(f"training ended before it could be killed: {process.stderr.read()}")
+        time.sleep(0.05)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    killed_at = load_checkpoint(out / "last.pt")["state"]["step"]
+    assert 4 <= killed_at < steps
+
+    # A plain restart refuses to overwrite the run; --resume continues it.
+    again = _train_cli(out, tiny_config, steps)
+    assert again.wait(timeout=300) != 0 and "--resume" in again.stderr.read()
+    resumed = _train_cli(out, tiny_config, steps, "--resume")
+    assert resumed.wait(timeout=300) == 0, resumed.stderr.read()
+
+    assert load_checkpoint(out / "last.pt")["state"]["step"] == steps
+    final, expected = _weights(out / "last.pt"), _weights(tmp_path / "reference" / "last.pt")
+    for name in expected:
+        torch.testing.assert_close(final[name], expected[name], rtol=0, atol=0, msg=name)
+    logged = [line for line in (out / "metrics.jsonl").read_text().splitlines() if '"loss"' in line]
+    assert len(logged) == steps  # the steps after the checkpoint were dropped, then redone
+
+
+def test_corrupt_and_mismatched_checkpoints_get_clear_errors(tmp_path, tiny_config, archive):
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_bytes(b"not a checkpoint at all")
+    with pytest.raises(CheckpointError, match="corrupt or not a dmmgan checkpoint"):
+        Predictor.from_checkpoint(garbage)
+    with pytest.raises(CheckpointError, match="does not exist"):
+        Predictor.from_checkpoint(tmp_path / "missing.pt")
+
+    config = RunConfig.from_file(tiny_config)
+    config.train.steps = 2
+    best = train(config, archive=archive, protocol=get_protocol("dmmgan"), out=tmp_path / "run",
+                 progress=False)
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(best.read_bytes()[: best.stat().st_size // 2])
+    with pytest.raises(CheckpointError, match="corrupt"):
+        Predictor.from_checkpoint(truncated)
+
+    content = load_checkpoint(best)
+    content["config"]["model"]["gru_hidden"] = 32  # the weights were trained with 16
+    mismatched = tmp_path / "mismatched.pt"
+    save_checkpoint(mismatched, {k: v for k, v in content.items() if not k.startswith("format")})
+    with pytest.raises(CheckpointError, match="do not match its config"):
+        Predictor.from_checkpoint(mismatched)
+
+    torch.save({"weights": torch.zeros(3)}, tmp_path / "foreign.pt")
+    with pytest.raises(CheckpointError, match="not a dmmgan checkpoint"):
+        Predictor.from_checkpoint(tmp_path / "foreign.pt")
+
+
+def test_configs_reject_unknown_and_derived_keys(tmp_path):
+    with pytest.raises(ConfigError, match="unknown key"):
+        RunConfig.from_dict({"train": {"stepz": 3}})
+    with pytest.raises(ConfigError, match="unknown config table"):
+        RunConfig.from_dict({"optimiser": {}})
+    with pytest.raises(ConfigError, match="set by the protocol"):
+        RunConfig.from_dict({"model": {"num_samples": 5}})
+    with pytest.raises(ConfigError, match="unknown variant"):
+        RunConfig.from_dict({"train": {"variant": "gan"}})
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[train\nsteps = 3")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        RunConfig.from_file(bad)
+    config = RunConfig.from_dict({"train": {"steps": 7}, "model": {"d_model": 64}})
+    saved = tmp_path / "saved.toml"
+    saved.write_text(config.to_toml())
+    assert RunConfig.from_file(saved) == config
+
+
+def test_predictor_rejects_bad_histories(tmp_path, tiny_config, archive):
+    config = RunConfig.from_file(tiny_config)
+    config.train.steps = 1
+    predictor = Predictor.from_checkpoint(
+        train(config, archive=archive, protocol=get_protocol("dmmgan"), out=tmp_path / "run",
+              progress=False))
+    history = archive.sequences["S9/Walking 1"][:25:5]
+    with pytest.raises(ValueError, match="needs the last 5"):
+        predictor(history[:3])
+    with pytest.raises(ValueError, match="shape"):
+        predictor(history[:, :15])
+    with pytest.raises(ValueError, match="NaN"):
+        predictor(np.where(np.arange(17)[None, :, None] == 3, np.nan, history))
+    with pytest.raises(ValueError, match="millimetres"):
+        predictor(history * 1000)
+    batch = predictor(np.stack([history, history]))
+    assert batch.joints.shape == (2, 10, 20, 17, 3) and batch.hip.shape == (2, 10, 20, 3)
+    np.testing.assert_allclose(batch.times, np.arange(1, 21) / 10)
