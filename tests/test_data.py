@@ -142,17 +142,13 @@ def test_text_file_is_not_an_archive(tmp_path) -> None:
         load_archive(path)
 
 
-@pytest.mark.xfail(strict=True, reason="library bug: a plain .npy file raises TypeError (np.load "
-                   "returns an ndarray, which is not a context manager), not DataError")
 def test_npy_file_is_not_an_archive(tmp_path) -> None:
     path = tmp_path / "motion.npy"
     np.save(path, np.zeros((3, 17, 3), dtype=np.float32))
-    with pytest.raises(DataError, match="not a readable .npz"):
+    with pytest.raises(DataError, match="single array, not an .npz archive"):
         load_archive(path)
 
 
-@pytest.mark.xfail(strict=True, reason="library bug: a corrupt zip raises zipfile.BadZipFile, "
-                   "which load_archive does not turn into DataError")
 def test_corrupt_zip_is_not_an_archive(tmp_path) -> None:
     path = tmp_path / "broken.npz"
     path.write_bytes(b"PK\x03\x04" + b"\x00" * 40)

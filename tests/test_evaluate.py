@@ -172,12 +172,12 @@ def test_saved_predictions_recompute_the_report(saved_run) -> None:
     # The figures again, from the arrays alone.
     true_pose, pred_pose = pose_vectors(future), pose_vectors(predicted)
     figures = report["metrics"]
-    assert metrics.ade(pred_pose, true_pose).mean() == pytest.approx(figures["ade"], abs=1e-6)
-    assert metrics.fde(pred_pose, true_pose).mean() == pytest.approx(figures["fde"], abs=1e-6)
+    assert metrics.ade(metrics.frame_distances(pred_pose, true_pose)).mean() == pytest.approx(figures["ade"], abs=1e-6)
+    assert metrics.fde(metrics.frame_distances(pred_pose, true_pose)).mean() == pytest.approx(figures["fde"], abs=1e-6)
     assert metrics.apd(pred_pose).mean() == pytest.approx(figures["apd"], abs=1e-6)
     origin = observed[:, -1, 0]
     true_hip, pred_hip = future[:, :, 0] - origin[:, None], predicted[:, :, :, 0] - origin[:, None, None]
-    hips = metrics.hip_errors(pred_pose, true_pose, pred_hip, true_hip)
+    hips = metrics.hip_errors(metrics.frame_distances(pred_pose, true_pose), metrics.frame_distances(pred_hip, true_hip))
     assert hips["ade_hip"].mean() == pytest.approx(figures["ade_hip"], abs=1e-6)
     assert hips["fde_hip"].mean() == pytest.approx(figures["fde_hip"], abs=1e-6)
     groups = metrics.multimodal_groups(pose_vectors(observed[:, -1]))

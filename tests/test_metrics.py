@@ -54,7 +54,7 @@ def test_apd_matches_a_direct_computation() -> None:
     flat = pred.reshape(2, 4, -1)
     pairs = [(i, j) for i in range(4) for j in range(i + 1, 4)]
     expected = [np.mean([np.linalg.norm(flat[w, i] - flat[w, j]) for i, j in pairs]) for w in range(2)]
-    np.testing.assert_allclose(apd(pred), expected, rtol=1e-9)
+    np.testing.assert_allclose(apd(pred), expected, rtol=1e-6)  # float32
 
 
 # W=1, N=2, T=2, D=3; the truth is [[1,1,1], [2,2,2]] and each sample is truth + offsets:
@@ -72,14 +72,14 @@ PRED_HIP = np.array([[[[0.0, 3.5, 0.0], [0.0, 0.0, 0.5]],
 
 
 def test_ade_and_fde_by_hand() -> None:
-    assert ade(PRED_POSE, TRUE_POSE).tolist() == [3.0]
-    assert fde(PRED_POSE, TRUE_POSE).tolist() == [4.0]
+    assert ade(frame_distances(PRED_POSE, TRUE_POSE)).tolist() == [3.0]
+    assert fde(frame_distances(PRED_POSE, TRUE_POSE)).tolist() == [4.0]
 
 
 def test_hip_errors_select_the_sample_by_pose() -> None:
     # ade_hip: sample 0 (best pose ADE) -> 2. fde_hip: sample 1 (best pose FDE) -> 1.
     # The hip's own best-of-N: min(2, 0.5) = 0.5 and min(0.5, 1) = 0.5.
-    errors = hip_errors(PRED_POSE, TRUE_POSE, PRED_HIP, TRUE_HIP)
+    errors = hip_errors(frame_distances(PRED_POSE, TRUE_POSE), frame_distances(PRED_HIP, TRUE_HIP))
     assert {name: value.tolist() for name, value in errors.items()} == {
         "ade_hip": [2.0], "fde_hip": [1.0], "ade_hip_best": [0.5], "fde_hip_best": [0.5]}
 
@@ -91,9 +91,9 @@ def test_metrics_are_per_window() -> None:
     true_pose = np.concatenate([TRUE_POSE, TRUE_POSE])
     pred_hip = np.concatenate([PRED_HIP, PRED_HIP[:, ::-1] + [0.0, 0.0, 10.0]])
     true_hip = np.concatenate([TRUE_HIP, TRUE_HIP + [0.0, 0.0, 10.0]])
-    assert ade(pred_pose, true_pose).tolist() == [3.0, 3.0]
-    assert fde(pred_pose, true_pose).tolist() == [4.0, 4.0]
-    errors = hip_errors(pred_pose, true_pose, pred_hip, true_hip)
+    assert ade(frame_distances(pred_pose, true_pose)).tolist() == [3.0, 3.0]
+    assert fde(frame_distances(pred_pose, true_pose)).tolist() == [4.0, 4.0]
+    errors = hip_errors(frame_distances(pred_pose, true_pose), frame_distances(pred_hip, true_hip))
     assert errors["ade_hip"].tolist() == [2.0, 2.0]
     assert errors["fde_hip"].tolist() == [1.0, 1.0]
 
@@ -110,10 +110,10 @@ def test_horizon_errors_by_hand() -> None:
     pred[0, 0, 0, :3] = [3.0, 4.0, 0.0]
     pred[0, 1, 0] = [0.0, 0.0, 2.0, 0.0, 0.0, 2.0]
     pred[0, 1, 1, 2] = 3.0
-    at_0 = horizon_errors(pred, true, 0)
+    at_0 = horizon_errors(pred, true, frame_distances(pred, true), 0)
     np.testing.assert_allclose(at_0["de"], [2 * np.sqrt(2)])
     np.testing.assert_allclose(at_0["mpjpe"], [2.5])
-    at_1 = horizon_errors(pred, true, 1)
+    at_1 = horizon_errors(pred, true, frame_distances(pred, true), 1)
     assert at_1["de"].tolist() == [0.0] and at_1["mpjpe"].tolist() == [0.0]
 
 
@@ -157,9 +157,9 @@ def test_multimodal_errors_of_a_group_of_one_equal_the_plain_metrics() -> None:
     pred_pose, true_pose = rng.normal(size=(1, 4, 3, 6)), rng.normal(size=(1, 3, 6))
     pred_hip, true_hip = rng.normal(size=(1, 4, 3, 3)), rng.normal(size=(1, 3, 3))
     errors = multimodal_errors(pred_pose[0], pred_hip[0], true_pose, true_hip)
-    hips = hip_errors(pred_pose, true_pose, pred_hip, true_hip)
-    np.testing.assert_allclose(errors["mmade"], ade(pred_pose, true_pose)[0], atol=1e-5)
-    np.testing.assert_allclose(errors["mmfde"], fde(pred_pose, true_pose)[0], atol=1e-5)
+    hips = hip_errors(frame_distances(pred_pose, true_pose), frame_distances(pred_hip, true_hip))
+    np.testing.assert_allclose(errors["mmade"], ade(frame_distances(pred_pose, true_pose))[0], atol=1e-5)
+    np.testing.assert_allclose(errors["mmfde"], fde(frame_distances(pred_pose, true_pose))[0], atol=1e-5)
     np.testing.assert_allclose(errors["mmade_hip"], hips["ade_hip"][0], atol=1e-5)
     np.testing.assert_allclose(errors["mmfde_hip"], hips["fde_hip"][0], atol=1e-5)
 

@@ -61,8 +61,8 @@ class TrainConfig:
     bone_weight: float = 0.1
     adversarial_weight: float = 0.01
     gradient_penalty_weight: float = 10.0
-    # Random samples per history that the critic judges (all N is costly for N = 50).
-    critic_samples: int = 2
+    # Random samples per history that the critic judges (all N is costly, above all for N = 50).
+    critic_samples: int = 1
     # Similarity loss: per-joint distance between the closest pair of samples, as a mean per
     # predicted frame in metres (the threshold on the paper's sum over frames is this times
     # T_pred); applied for the first similarity_fraction of the budget (the paper's M steps).
@@ -73,7 +73,7 @@ class TrainConfig:
     # Rotating each training window about the vertical axis by a random angle.
     augment_rotation: bool = False
     log_every: int = 50
-    validate_every: int = 1000
+    validate_every: int = 500
     checkpoint_every: int = 250
     num_threads: int = 0  # 0: torch's default
 

@@ -17,6 +17,7 @@ Two file formats are read:
 from __future__ import annotations
 
 import re
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -80,8 +81,9 @@ class MotionArchive:
     source: str
 
     def __post_init__(self) -> None:
-        for key, joints in self.sequences.items():
-            self.sequences[key] = validate_sequence(key, joints, self.skeleton)
+        validated = {key: validate_sequence(key, joints, self.skeleton)
+                     for key, joints in self.sequences.items()}
+        object.__setattr__(self, "sequences", validated)
 
     @property
     def subjects(self) -> list[str]:
@@ -117,14 +119,18 @@ def load_archive(source: str | Path, *, skeleton: Skeleton = H36M_17, fps: float
     if not path.is_file():
         raise FileNotFoundError(f"motion archive {str(path)!r} does not exist")
     try:
-        with np.load(path, allow_pickle=False) as archive:
+        loaded = np.load(path, allow_pickle=False)
+        if not isinstance(loaded, np.lib.npyio.NpzFile):
+            raise DataError(f"{str(path)!r} holds a single array, not an .npz archive of sequences "
+                            "keyed 'Subject/Action trial'")
+        with loaded as archive:
             if "positions_3d" in archive.files:
                 sequences = _read_videopose3d(path, skeleton)
             else:
                 sequences = {key: archive[key] for key in archive.files}
-    except (OSError, ValueError) as error:
-        if isinstance(error, DataError):
-            raise
+    except DataError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
         raise DataError(f"{str(path)!r} is not a readable .npz motion archive: {error}") from error
     if not sequences:
         raise DataError(f"{str(path)!r} holds no sequences")

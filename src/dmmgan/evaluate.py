@@ -8,6 +8,7 @@ that anyone can recompute the figures from the arrays alone.
 
 from __future__ import annotations
 
+import os
 import zipfile
 from collections import defaultdict
 from contextlib import ExitStack
@@ -26,26 +27,25 @@ from dmmgan.windows import WindowSet
 MAIN_METRICS = ("apd", "ade", "fde", "mmade", "mmfde", "ade_hip", "fde_hip", "mmade_hip", "mmfde_hip")
 
 
-def window_metrics(observed: np.ndarray, future: np.ndarray, predicted: np.ndarray,
-                   *, protocol: Protocol) -> dict[str, np.ndarray]:
+def window_metrics(pred_pose: np.ndarray, true_pose: np.ndarray, pred_hip: np.ndarray,
+                   true_hip: np.ndarray, *, protocol: Protocol) -> dict[str, np.ndarray]:
     """Per-window metrics ``{name: (W,)}`` (all but the multimodal ones).
 
-    ``observed (W, T_obs, J, 3)``, ``future (W, T_pred, J, 3)``, ``predicted (W, N, T_pred, J, 3)``.
+    ``pred_pose (W, N, T_pred, D)``, ``true_pose (W, T_pred, D)``, ``pred_hip (W, N, T_pred, 3)``,
+    ``true_hip (W, T_pred, 3)``, as in :mod:`dmmgan.metrics`.
     """
-    origin = observed[:, -1, 0]  # (W, 3)
-    true_pose, pred_pose = pose_vectors(future), pose_vectors(predicted)
-    true_hip = future[:, :, 0] - origin[:, None]
-    pred_hip = predicted[:, :, :, 0] - origin[:, None, None]
+    pose_distances = metrics.frame_distances(pred_pose, true_pose)  # (W, N, T)
     values = {
         "apd": metrics.apd(pred_pose),
-        "ade": metrics.ade(pred_pose, true_pose),
-        "fde": metrics.fde(pred_pose, true_pose),
-        **metrics.hip_errors(pred_pose, true_pose, pred_hip, true_hip),
+        "ade": metrics.ade(pose_distances),
+        "fde": metrics.fde(pose_distances),
+        **metrics.hip_errors(pose_distances, metrics.frame_distances(pred_hip, true_hip)),
     }
     for seconds in HORIZONS_SECONDS:
         frame = protocol.horizon_frames(seconds)
         if 0 <= frame < protocol.predicted_frames:
-            for name, value in metrics.horizon_errors(pred_pose, true_pose, frame).items():
+            for name, value in metrics.horizon_errors(pred_pose, true_pose, pose_distances,
+                                                      frame).items():
                 values[f"{name}@{seconds:g}s"] = value
     return values
 
@@ -58,7 +58,8 @@ class _PredictionWriter:
                  predicted_shape: tuple[int, ...], keys: list[str], starts: np.ndarray) -> None:
         self._stack = ExitStack()
         path.parent.mkdir(parents=True, exist_ok=True)
-        self._zip = self._stack.enter_context(zipfile.ZipFile(path, "w", allowZip64=True))
+        self._path, self._partial = path, path.with_name(f".{path.name}.partial")
+        self._zip = self._stack.enter_context(zipfile.ZipFile(self._partial, "w", allowZip64=True))
         for name, array in (("observed", observed), ("future", future),
                             ("keys", np.array(keys)), ("starts", starts)):
             with self._zip.open(f"{name}.npy", "w", force_zip64=True) as handle:
@@ -74,6 +75,12 @@ class _PredictionWriter:
 
     def close(self) -> None:
         self._stack.close()
+        os.replace(self._partial, self._path)
+
+    def abort(self) -> None:
+        """Drop the partial file: a failed evaluation leaves no truncated ``.npz`` behind."""
+        self._stack.close()
+        self._partial.unlink(missing_ok=True)
 
 
 def evaluate(predict: PredictFn, windows: WindowSet, *, batch_size: int = 64,
@@ -101,15 +108,8 @@ def evaluate(predict: PredictFn, windows: WindowSet, *, batch_size: int = 64,
         try:
             for begin in range(0, num_windows, batch_size):
                 batch = slice(begin, min(begin + batch_size, num_windows))
-                predicted = np.asarray(predict(observed[batch]), dtype=np.float32)
-                expected = (batch.stop - begin, protocol.predicted_frames, *observed.shape[2:])
-                if predicted.ndim != 5 or (predicted.shape[0], *predicted.shape[2:]) != expected:
-                    raise ValueError(
-                        f"the method returned shape {predicted.shape}; expected "
-                        f"(B, N, {', '.join(map(str, expected[1:]))}) with B = {expected[0]}"
-                    )
-                if not np.isfinite(predicted).all():
-                    raise ValueError("the method returned NaN or inf predictions")
+                predicted = _checked(predict(observed[batch]), batch.stop - begin, protocol,
+                                     observed.shape[2], num_samples)
                 num_samples = predicted.shape[1]
                 if save_predictions is not None and writer is None:
                     writer = _PredictionWriter(
@@ -117,12 +117,11 @@ def evaluate(predict: PredictFn, windows: WindowSet, *, batch_size: int = 64,
                         predicted_shape=(num_windows, *predicted.shape[1:]), keys=keys, starts=starts)
                 if writer is not None:
                     writer.write(predicted)
-                for name, value in window_metrics(observed[batch], future[batch], predicted,
-                                                  protocol=protocol).items():
+                pred_pose = pose_vectors(predicted)  # (B, N, T_pred, D)
+                pred_hip = predicted[:, :, :, 0] - observed[batch, None, None, -1, 0]  # (B, N, T_pred, 3)
+                for name, value in window_metrics(pred_pose, group_pose[batch], pred_hip,
+                                                  group_hip[batch], protocol=protocol).items():
                     per_window[name].append(value)
-                origin = observed[batch, -1, 0]
-                pred_pose = pose_vectors(predicted)
-                pred_hip = predicted[:, :, :, 0] - origin[:, None, None]
                 for row, window in enumerate(range(batch.start, batch.stop)):
                     members = groups[window]
                     for name, value in metrics.multimodal_errors(
@@ -130,18 +129,37 @@ def evaluate(predict: PredictFn, windows: WindowSet, *, batch_size: int = 64,
                             group_hip[members]).items():
                         per_window[name].append(np.array([value]))
                 bar.update(batch.stop - begin)
-        finally:
+        except BaseException:
             if writer is not None:
-                writer.close()
+                writer.abort()
+            raise
+    if writer is not None:
+        writer.close()
     values = {name: np.concatenate(chunks) for name, chunks in per_window.items()}
     return summarize(values, actions=windows.actions, protocol=protocol, num_samples=num_samples)
+
+
+def _checked(predicted: np.ndarray, batch_size: int, protocol: Protocol, num_joints: int,
+             num_samples: int | None) -> np.ndarray:
+    """A method's output as float32 ``(B, N, T_pred, J, 3)``, or a clear error."""
+    predicted = np.asarray(predicted, dtype=np.float32)
+    expected = (batch_size, protocol.predicted_frames, num_joints, 3)
+    if predicted.ndim != 5 or (predicted.shape[0], *predicted.shape[2:]) != expected:
+        raise ValueError(f"the method returned shape {predicted.shape}; expected "
+                         f"(B, N, {', '.join(map(str, expected[1:]))}) with B = {batch_size}")
+    if num_samples is not None and predicted.shape[1] != num_samples:
+        raise ValueError(f"the method returned {predicted.shape[1]} samples after returning "
+                         f"{num_samples} for earlier windows")
+    if not np.isfinite(predicted).all():
+        raise ValueError("the method returned NaN or inf predictions")
+    return predicted
 
 
 def summarize(values: dict[str, np.ndarray], *, actions: list[str], protocol: Protocol,
               num_samples: int | None) -> dict[str, Any]:
     """Per-window values ``{name: (W,)}`` -> the report: overall and per-action means."""
     ordered = [name for name in MAIN_METRICS if name in values]
-    ordered += sorted(name for name in values if name not in MAIN_METRICS)
+    ordered += [name for name in values if name not in MAIN_METRICS]
     actions_array = np.array(actions)
     per_action = {}
     for action in sorted(set(actions)):

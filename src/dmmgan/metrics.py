@@ -15,11 +15,17 @@ per-joint means. Every function returns one value per window; the reported figur
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 
 def frame_distances(pred: np.ndarray, true: np.ndarray) -> np.ndarray:
     """``pred (W, N, T, D)``, ``true (W, T, D)`` -> per-frame L2 distance ``(W, N, T)``."""
-    return np.linalg.norm(pred - true[:, None], axis=-1)
+    return _norm(pred - true[:, None])
+
+
+def _norm(vectors: np.ndarray) -> np.ndarray:
+    """L2 norm over the last axis; torch's kernel is several times faster than NumPy's here."""
+    return torch.linalg.vector_norm(torch.from_numpy(np.ascontiguousarray(vectors)), dim=-1).numpy()
 
 
 def apd(pred_pose: np.ndarray) -> np.ndarray:
@@ -28,58 +34,62 @@ def apd(pred_pose: np.ndarray) -> np.ndarray:
     num_windows, num_samples = pred_pose.shape[:2]
     if num_samples < 2:
         return np.zeros(num_windows)
-    flat = pred_pose.reshape(num_windows, num_samples, -1).astype(np.float64)
-    squared = (flat ** 2).sum(-1)
-    gram = flat @ flat.transpose(0, 2, 1)
-    distances = np.sqrt(np.maximum(squared[:, :, None] + squared[:, None, :] - 2 * gram, 0.0))
+    flat = torch.from_numpy(np.ascontiguousarray(pred_pose, dtype=np.float32))
+    flat = flat.reshape(num_windows, num_samples, -1)
+    # Centring on the mean sample keeps the float32 Gram-matrix rounding small (and exactly 0
+    # for identical samples); cdist then runs as one batched matrix product.
+    flat = flat - flat.mean(1, keepdim=True)
+    distances = torch.cdist(flat, flat, compute_mode="use_mm_for_euclid_dist").numpy()  # (W, N, N)
     upper = np.triu_indices(num_samples, k=1)
     return distances[:, upper[0], upper[1]].mean(-1)
 
 
-def ade(pred_pose: np.ndarray, true_pose: np.ndarray) -> np.ndarray:
-    """Best-of-N average displacement error ``(W,)``: min over samples of the mean over frames
-    of the per-frame pose distance."""
-    return frame_distances(pred_pose, true_pose).mean(-1).min(-1)
+def ade(distances: np.ndarray) -> np.ndarray:
+    """Best-of-N average displacement error ``(W,)`` from per-frame pose distances
+    ``(W, N, T)`` (:func:`frame_distances`): min over samples of the mean over frames."""
+    return distances.mean(-1).min(-1)
 
 
-def fde(pred_pose: np.ndarray, true_pose: np.ndarray) -> np.ndarray:
-    """Best-of-N final displacement error ``(W,)``: min over samples of the last frame's distance."""
-    return frame_distances(pred_pose[:, :, -1:], true_pose[:, -1:])[..., 0].min(-1)
+def fde(distances: np.ndarray) -> np.ndarray:
+    """Best-of-N final displacement error ``(W,)``: min over samples of the last frame's
+    distance, from per-frame pose distances ``(W, N, T)``."""
+    return distances[..., -1].min(-1)
 
 
-def hip_errors(pred_pose: np.ndarray, true_pose: np.ndarray, pred_hip: np.ndarray,
-               true_hip: np.ndarray) -> dict[str, np.ndarray]:
+def hip_errors(pose_distances: np.ndarray, hip_distances: np.ndarray) -> dict[str, np.ndarray]:
     """Trajectory errors ``(W,)`` of the samples selected by pose, as the DMMGAN paper does.
+
+    Takes per-frame pose and hip distances ``(W, N, T)`` (:func:`frame_distances`).
 
     - ``ade_hip``: mean hip distance of the sample with the best pose ADE;
     - ``fde_hip``: final hip distance of the sample with the best pose FDE;
     - ``ade_hip_best``, ``fde_hip_best``: the hip's own best-of-N, for reference.
     """
-    pose_frames = frame_distances(pred_pose, true_pose)
-    hip_frames = frame_distances(pred_hip, true_hip)
-    rows = np.arange(len(pred_pose))
-    by_ade = pose_frames.mean(-1).argmin(-1)
-    by_fde = pose_frames[..., -1].argmin(-1)
+    rows = np.arange(len(pose_distances))
+    by_ade = pose_distances.mean(-1).argmin(-1)
+    by_fde = pose_distances[..., -1].argmin(-1)
     return {
-        "ade_hip": hip_frames.mean(-1)[rows, by_ade],
-        "fde_hip": hip_frames[..., -1][rows, by_fde],
-        "ade_hip_best": hip_frames.mean(-1).min(-1),
-        "fde_hip_best": hip_frames[..., -1].min(-1),
+        "ade_hip": hip_distances.mean(-1)[rows, by_ade],
+        "fde_hip": hip_distances[..., -1][rows, by_fde],
+        "ade_hip_best": hip_distances.mean(-1).min(-1),
+        "fde_hip_best": hip_distances[..., -1].min(-1),
     }
 
 
-def horizon_errors(pred_pose: np.ndarray, true_pose: np.ndarray, frame: int) -> dict[str, np.ndarray]:
-    """Errors ``(W,)`` at one predicted ``frame`` (0-based):
+def horizon_errors(pred_pose: np.ndarray, true_pose: np.ndarray, pose_distances: np.ndarray,
+                   frame: int) -> dict[str, np.ndarray]:
+    """Errors ``(W,)`` at one predicted ``frame`` (0-based), given the per-frame pose
+    distances ``(W, N, T)`` of ``pred_pose (W, N, T, D)`` to ``true_pose (W, T, D)``:
 
     - ``de``: best-of-N pose distance at that frame (the FDE at that horizon);
     - ``mpjpe``: per-joint MPJPE, the mean over the non-hip joints of the Euclidean distance
       of each joint, for the sample with the best pose ADE.
     """
-    distances = frame_distances(pred_pose[:, :, frame:frame + 1], true_pose[:, frame:frame + 1])
-    best = frame_distances(pred_pose, true_pose).mean(-1).argmin(-1)
+    best = pose_distances.mean(-1).argmin(-1)
     chosen = pred_pose[np.arange(len(pred_pose)), best, frame]
     per_joint = (chosen - true_pose[:, frame]).reshape(len(chosen), -1, 3)
-    return {"de": distances[..., 0].min(-1), "mpjpe": np.linalg.norm(per_joint, axis=-1).mean(-1)}
+    return {"de": pose_distances[..., frame].min(-1),
+            "mpjpe": _norm(per_joint).mean(-1)}
 
 
 def multimodal_groups(last_observed_pose: np.ndarray, threshold: float = 0.5) -> list[np.ndarray]:
@@ -106,7 +116,7 @@ def multimodal_errors(pred_pose: np.ndarray, pred_hip: np.ndarray, group_pose: n
       each member, averaged over members.
     """
     pose_frames = _pairwise_frame_distances(pred_pose, group_pose)  # (N, M, T)
-    hip_frames = _pairwise_frame_distances(pred_hip, group_hip)
+    hip_frames = _norm(pred_hip[:, None] - group_hip[None])  # (N, M, T)
     members = np.arange(len(group_pose))
     by_ade = pose_frames.mean(-1).argmin(0)
     by_fde = pose_frames[..., -1].argmin(0)
@@ -120,12 +130,11 @@ def multimodal_errors(pred_pose: np.ndarray, pred_hip: np.ndarray, group_pose: n
 
 def _pairwise_frame_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a (N, T, D)``, ``b (M, T, D)`` -> per-frame L2 distances ``(N, M, T)``."""
-    # A float32 Gram matrix is ~5x faster than float64 here. Centring both sets on b's mean
-    # frame keeps the cancellation error in |a|^2 + |b|^2 - 2ab near 1e-6 m.
+    # cdist's matrix-product mode is ~5x faster than a NumPy Gram matrix. Centring both sets
+    # on b's mean frame keeps its float32 rounding to about 1e-6 m for distances of a few cm
+    # and more (and under 1e-3 m near zero).
     centre = b.mean(0, keepdims=True)
-    a_frames = (a - centre).astype(np.float32).transpose(1, 0, 2)  # (T, N, D)
-    b_frames = (b - centre).astype(np.float32).transpose(1, 0, 2)  # (T, M, D)
-    gram = a_frames @ b_frames.transpose(0, 2, 1)  # (T, N, M)
-    squared = ((a_frames ** 2).sum(-1)[:, :, None] + (b_frames ** 2).sum(-1)[:, None, :]
-               - 2 * gram)
-    return np.sqrt(np.maximum(squared, 0.0)).transpose(1, 2, 0)
+    a_frames = torch.from_numpy(np.ascontiguousarray(a - centre, dtype=np.float32)).transpose(0, 1)
+    b_frames = torch.from_numpy(np.ascontiguousarray(b - centre, dtype=np.float32)).transpose(0, 1)
+    distances = torch.cdist(a_frames, b_frames, compute_mode="use_mm_for_euclid_dist")  # (T, N, M)
+    return distances.permute(1, 2, 0).numpy()

@@ -41,9 +41,9 @@ class ModelConfig:
     dropout: float = 0.1
     # Size of each learned prior z_n = f(l_E)_n; it seeds and conditions one roll-out.
     prior_dim: int = 64
-    # GRU state of the pose generators: twice d_model, as a pose roll-out of up to 100
-    # frames has to carry the whole motion in its state.
-    gru_hidden: int = 256
+    # GRU state of the pose generators, as wide as the encoder: the N roll-outs are most of a
+    # training step's cost, and 256 made a step ~2x slower on CPU for the budgeted runs.
+    gru_hidden: int = 128
     # True: one GRU shared by the N roll-outs, told apart by their priors (each step input
     # carries z_n and the state starts from z_n). It has N times fewer parameters and runs
     # all N roll-outs as one batched GRU call per step. False: N separate GRU generators as
@@ -63,7 +63,8 @@ class ModelConfig:
     # Critic: as wide as the pose encoder so it is no weaker than the generator; no dropout,
     # because a stochastic critic makes the gradient penalty estimate noisy.
     critic_d_model: int = 128
-    critic_layers: int = 2
+    # One layer: the gradient penalty's double backward makes every critic layer costly.
+    critic_layers: int = 1
     critic_dropout: float = 0.0
 
     def __post_init__(self) -> None:
