@@ -80,3 +80,56 @@ def sequences_for() -> SequencesFn:
     """``sequences_for(skeleton, lengths={"S1/Walking 1": 300, ...}, seed=0)`` -> a tiny archive dict."""
     return make_sequences
 
+
+
+# A model small enough to train in well under a second a step; the fixtures below share one.
+TINY_CONFIG = """
+[model]
+d_model = 16
+num_heads = 2
+num_layers = 1
+feedforward_dim = 16
+prior_dim = 8
+gru_hidden = 16
+hip_d_model = 8
+hip_gru_hidden = 8
+critic_d_model = 16
+critic_layers = 1
+
+[train]
+steps = 2
+batch_size = 8
+log_every = 1
+validate_every = 100
+checkpoint_every = 100
+num_threads = 1
+"""
+
+
+@pytest.fixture(scope="session")
+def synthetic_archive():
+    """The embedded synthetic archive (Human3.6M-like, 17 joints, 50 Hz)."""
+    from dmmgan.data import load_archive
+
+    return load_archive("synthetic")
+
+
+@pytest.fixture(scope="session")
+def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory, synthetic_archive) -> Path:
+    """``best.pt`` of a tiny DMMGAN trained for two steps on the synthetic data (dmmgan protocol)."""
+    from dmmgan.config import RunConfig
+    from dmmgan.protocols import get_protocol
+    from dmmgan.train import train
+
+    folder = tmp_path_factory.mktemp("tiny-run")
+    (folder / "tiny.toml").write_text(TINY_CONFIG)
+    return train(RunConfig.from_file(folder / "tiny.toml"), archive=synthetic_archive,
+                 protocol=get_protocol("dmmgan"), out=folder / "run", progress=False)
+
+
+@pytest.fixture(scope="session")
+def tiny_predictor(tiny_checkpoint: Path):
+    """A :class:`~dmmgan.predict.Predictor` of :func:`tiny_checkpoint`."""
+    from dmmgan.predict import Predictor
+
+    return Predictor.from_checkpoint(tiny_checkpoint)

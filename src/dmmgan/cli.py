@@ -88,6 +88,81 @@ def _train(args: argparse.Namespace) -> None:
     print(f"best checkpoint: {best}")
 
 
+def _demo(args: argparse.Namespace) -> None:
+    """Train a small DMMGAN, then evaluate it beside the baselines on the test split."""
+    from dmmgan.baselines import make_baseline
+    from dmmgan.config import RunConfig
+    from dmmgan.evaluate import evaluate, format_table
+    from dmmgan.predict import Predictor
+    from dmmgan.train import train
+
+    archive = load_archive(args.data)
+    protocol = get_protocol("dmmgan")
+    config = RunConfig()
+    config.train.steps, config.train.minutes = args.steps, args.minutes
+    out = Path(args.out)
+    resume = (out / "last.pt").exists()
+    print(f"1/2 training DMMGAN on {archive.source} for at most {args.minutes:g} minutes "
+          f"({args.steps} steps){' (resuming)' if resume else ''} -> {out}")
+    best = train(config, archive=archive, protocol=protocol, out=out, resume=resume)
+    print(f"2/2 evaluating on the test split ({protocol.name} protocol)")
+    windows = make_windows(archive, protocol, "test")
+    methods = {name: make_baseline(name, predicted_frames=protocol.predicted_frames,
+                                   num_samples=protocol.num_samples)
+               for name in ("zero-velocity", "constant-velocity")}
+    methods["dmmgan"] = Predictor.from_checkpoint(best).predict_numpy
+    results = {name: evaluate(predict, windows, progress=False) for name, predict in methods.items()}
+    print(format_table(results))
+    (out / "results.json").write_text(json.dumps(results, indent=2))
+    print(f"checkpoint: {best}\nresults:    {out / 'results.json'}")
+
+
+def _export(args: argparse.Namespace) -> None:
+    from dmmgan.export import export
+    from dmmgan.predict import Predictor
+
+    predictor = Predictor.from_checkpoint(args.checkpoint)
+    path = export(predictor, args.out, args.format)
+    protocol, joints = predictor.protocol, predictor.skeleton.num_joints
+    print(f"wrote {path} ({args.format}): history (B, {protocol.observed_frames}, {joints}, 3) -> "
+          f"joints (B, {protocol.num_samples}, {protocol.predicted_frames}, {joints}, 3), "
+          f"metres, at {protocol.fps:g} FPS")
+
+
+def _visualize(args: argparse.Namespace) -> None:
+    from dmmgan.predict import Predictor
+    from dmmgan.viz import predict_scene, save_motion
+
+    predictor = Predictor.from_checkpoint(args.checkpoint)
+    protocol = predictor.protocol
+    archive = load_archive(args.data)
+    if args.key is not None:
+        if args.key not in archive.sequences:
+            raise ValueError(f"no sequence {args.key!r} in {archive.source!r}")
+        sequence = archive.sequences[args.key]
+        stop = args.start + (protocol.window_frames - 1) * protocol.frame_step + 1
+        if args.start < 0 or stop > len(sequence):
+            raise ValueError(f"sequence {args.key!r} has {len(sequence)} frames; a window from "
+                             f"frame {args.start} needs frames {args.start} to {stop - 1}")
+        motion = sequence[args.start:stop:protocol.frame_step]
+        title = f"{args.key} from frame {args.start}"
+    else:
+        windows = make_windows(archive, protocol, args.split)
+        if not 0 <= args.window < len(windows):
+            raise ValueError(f"--window must be in [0, {len(windows) - 1}] for the {args.split} split")
+        motion = windows.gather(slice(args.window, args.window + 1))[0]
+        title = (f"{windows.keys[args.window]} from frame {windows.starts[args.window]} "
+                 f"({args.split} window {args.window})")
+    path = save_motion(predict_scene(predictor, motion, title), args.out)
+    print(f"wrote {path}")
+
+
+def _plot_metrics(args: argparse.Namespace) -> None:
+    from dmmgan.viz import load_reports, plot_metrics
+
+    print(f"wrote {plot_metrics(load_reports(args.reports), args.out)}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dmmgan", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -121,6 +196,37 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--seed", type=int)
     train.add_argument("--resume", action="store_true", help="continue the run in --out")
     train.set_defaults(run=_train)
+
+    demo = commands.add_parser("demo", help="train a small DMMGAN and compare it with the baselines")
+    demo.add_argument("--data", default="synthetic", help="an .npz archive, or 'synthetic'")
+    demo.add_argument("--out", default="runs/demo")
+    demo.add_argument("--minutes", type=float, default=4.0)
+    demo.add_argument("--steps", type=int, default=1500)
+    demo.set_defaults(run=_demo)
+
+    export = commands.add_parser("export", help="export a checkpoint's generator for deployment")
+    export.add_argument("--checkpoint", required=True, help="a trained model's checkpoint")
+    export.add_argument("--format", choices=["torchscript", "onnx"], required=True)
+    export.add_argument("--out", required=True, help="the file to write, e.g. model.pt or model.onnx")
+    export.set_defaults(run=_export)
+
+    visualize = commands.add_parser("visualize", help="draw a checkpoint's predictions for one window")
+    visualize.add_argument("--checkpoint", required=True, help="a trained model's checkpoint")
+    visualize.add_argument("--data", default="synthetic", help="an .npz archive, or 'synthetic'")
+    visualize.add_argument("--split", choices=list(SPLITS), default="test")
+    visualize.add_argument("--window", type=int, default=0, help="the window's index in --split")
+    visualize.add_argument("--key", help="a sequence, e.g. 'S9/Walking 1' (instead of --window)")
+    visualize.add_argument("--start", type=int, default=0,
+                           help="with --key: the window's first frame in the source (50 Hz) sequence")
+    visualize.add_argument("--out", required=True,
+                           help=".gif or .mp4 (animation; .mp4 needs ffmpeg) or .png (final poses)")
+    visualize.set_defaults(run=_visualize)
+
+    plot = commands.add_parser("plot-metrics", help="plot evaluation reports against each other")
+    plot.add_argument("reports", nargs="+",
+                      help="JSON files of 'dmmgan evaluate --json' or results.json of 'dmmgan demo'")
+    plot.add_argument("--out", required=True, help="the .png to write")
+    plot.set_defaults(run=_plot_metrics)
     return parser
 
 

@@ -46,26 +46,31 @@ def parse_key(key: str) -> tuple[str, str]:
 def validate_sequence(key: str, joints: np.ndarray, skeleton: Skeleton) -> np.ndarray:
     """Check one sequence ``(T, J, 3)`` and return it as float32, or raise :class:`DataError`."""
     parse_key(key)
+    return validate_joints(f"sequence {key!r}", joints, skeleton)
+
+
+def validate_joints(name: str, joints: np.ndarray, skeleton: Skeleton) -> np.ndarray:
+    """Check joint positions ``(T, J, 3)`` and return them as float32, or raise
+    :class:`DataError`, whose message starts with ``name`` (for example ``"sequence 'S9/Walking
+    1'"``): the shape, finite numbers, and metres rather than millimetres."""
     joints = np.asarray(joints)
     if joints.ndim != 3 or joints.shape[1:] != (skeleton.num_joints, 3):
         raise DataError(
-            f"sequence {key!r} has shape {joints.shape}; expected (T, {skeleton.num_joints}, 3) "
+            f"{name} has shape {joints.shape}; expected (T, {skeleton.num_joints}, 3) "
             f"for skeleton {skeleton.name!r}"
         )
     if not np.issubdtype(joints.dtype, np.number):
-        raise DataError(f"sequence {key!r} has dtype {joints.dtype}; expected floats")
+        raise DataError(f"{name} has dtype {joints.dtype}; expected floats")
     joints = joints.astype(np.float32, copy=False)
     bad = ~np.isfinite(joints)
     if bad.any():
         frame = int(np.argwhere(bad)[0, 0])
-        raise DataError(
-            f"sequence {key!r} has {int(bad.sum())} NaN or inf values (first at frame {frame})"
-        )
+        raise DataError(f"{name} has {int(bad.sum())} NaN or inf values (first at frame {frame})")
     if len(joints):
         median_bone = float(np.median(skeleton.bone_lengths(joints)))
         if median_bone > _MAX_MEDIAN_BONE_METRES:
             raise DataError(
-                f"sequence {key!r} has a median bone length of {median_bone:.1f}; this looks like "
+                f"{name} has a median bone length of {median_bone:.1f}; this looks like "
                 "millimetres, but dmmgan expects metres (divide by 1000)"
             )
     return joints

@@ -216,9 +216,11 @@ class PoseModule(nn.Module):
             feedforward_dim=config.feedforward_dim,
             dropout=config.dropout,
         )
-        # z = f(l_E): a deterministic map from the flattened encoding to N priors.
+        # z = f(l_E): a deterministic map from the flattened encoding to N priors. The raw
+        # observed poses join the encoding: the encoder's layer norms rescale every frame, which
+        # hides how fast the body moves.
         self.to_priors = nn.Sequential(
-            nn.Linear(config.observed_frames * config.d_model, config.gru_hidden),
+            nn.Linear(config.observed_frames * (config.d_model + config.pose_dim), config.gru_hidden),
             nn.ReLU(),
             nn.Linear(config.gru_hidden, config.num_samples * config.prior_dim),
         )
@@ -232,7 +234,8 @@ class PoseModule(nn.Module):
 
     def priors(self, observed_pose: Tensor) -> Tensor:
         """``(B, T_obs, P) -> (B, N, prior_dim)``: the priors ``z = f(l_E)``."""
-        latent = self.encoder(observed_pose).flatten(1)  # l_E: (B, T_obs * d)
+        encoded = self.encoder(observed_pose).flatten(1)  # (B, T_obs * d)
+        latent = torch.cat([encoded, observed_pose.flatten(1)], dim=1)  # l_E: (B, T_obs * (d + P))
         return self.to_priors(latent).view(-1, self.config.num_samples, self.config.prior_dim)
 
     def forward(self, observed_pose: Tensor) -> Tensor:
@@ -317,7 +320,9 @@ class HipModule(nn.Module):
         self.history_encoder = SequenceEncoder(
             in_dim=3, max_len=config.observed_frames, **encoder_sizes
         )
-        self.history_projection = nn.Linear(config.observed_frames * sigma, sigma)
+        # As in the pose module, the raw observed hip joins its encoding, so that its speed
+        # survives the encoder's layer norms (without it the module fell behind constant velocity).
+        self.history_projection = nn.Linear(config.observed_frames * (sigma + 3), sigma)
         if config.use_pose_for_hip:
             self.pose_encoder = SequenceEncoder(
                 in_dim=config.pose_dim, max_len=config.predicted_frames, **encoder_sizes
@@ -334,7 +339,7 @@ class HipModule(nn.Module):
         cfg = self.config
         batch, samples = future_pose.shape[:2]
         encoded = self.history_encoder(observed_hip).flatten(1)  # (B, T_obs * sigma)
-        history = self.history_projection(encoded)  # l_H: (B, sigma)
+        history = self.history_projection(torch.cat([encoded, observed_hip.flatten(1)], 1))  # l_H: (B, sigma)
         last_hip = observed_hip[:, -1]  # (B, 3)
         if cfg.use_pose_for_hip:
             # Every pose sample gets its own trajectory: batch the B * K sequences.

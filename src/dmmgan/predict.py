@@ -3,10 +3,16 @@
 >>> predictor = Predictor.from_checkpoint("runs/demo/best.pt")  # doctest: +SKIP
 >>> prediction = predictor(history)  # history (T_obs, J, 3) metres, z up  # doctest: +SKIP
 >>> prediction.joints.shape  # (N, T_pred, J, 3)  # doctest: +SKIP
+
+A few missing (NaN) joints in the history are filled from the neighbouring frames, with a
+:class:`~dmmgan.missing.MissingJointsWarning`; see :mod:`dmmgan.missing` for the rule and for
+the histories that are refused instead.
 """
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,7 +21,8 @@ import torch
 
 from dmmgan.checkpoint import CheckpointError, load_checkpoint, load_state
 from dmmgan.config import ConfigError, RunConfig
-from dmmgan.data import DataError, validate_sequence
+from dmmgan.data import validate_joints
+from dmmgan.missing import MissingJointsWarning, fill_missing_joints
 from dmmgan.model import DMMGAN
 from dmmgan.protocols import Protocol
 from dmmgan.representation import Normalizer
@@ -37,6 +44,24 @@ class Prediction:
     pose: np.ndarray
     times: np.ndarray
     fps: float
+
+
+def encode_history(history: torch.Tensor, stats: Mapping[str, torch.Tensor]
+                   ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Global ``history (B, T_obs, J, 3)`` -> normalised ``pose (B, T_obs, P)`` and
+    ``hip (B, T_obs, 3)`` (relative to the hip at the last frame)."""
+    pose = (history[:, :, 1:] - history[:, :, :1]).flatten(2)
+    hip = history[:, :, 0] - history[:, -1:, 0]
+    return (pose - stats["pose_mean"]) / stats["pose_std"], (hip - stats["hip_mean"]) / stats["hip_std"]
+
+
+def decode_future(pose: torch.Tensor, hip: torch.Tensor, origin: torch.Tensor,
+                  stats: Mapping[str, torch.Tensor]) -> torch.Tensor:
+    """Normalised ``pose (B, N, T, P)``, ``hip (B, N, T, 3)`` and the last observed hip
+    ``origin (B, 3)`` -> global joints ``(B, N, T, J, 3)``."""
+    root = hip * stats["hip_std"] + stats["hip_mean"] + origin[:, None, None]
+    relative = (pose * stats["pose_std"] + stats["pose_mean"]).unflatten(-1, (-1, 3))
+    return torch.cat([root[..., None, :], relative + root[..., None, :]], dim=-2)
 
 
 class Predictor:
@@ -74,20 +99,12 @@ class Predictor:
                    device=device)
 
     def encode(self, history: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Global ``history (B, T_obs, J, 3)`` -> normalised ``pose (B, T_obs, P)`` and
-        ``hip (B, T_obs, 3)`` (relative to the hip at the last frame)."""
-        s = self.stats
-        pose = (history[:, :, 1:] - history[:, :, :1]).flatten(2)
-        hip = history[:, :, 0] - history[:, -1:, 0]
-        return (pose - s["pose_mean"]) / s["pose_std"], (hip - s["hip_mean"]) / s["hip_std"]
+        """:func:`encode_history` with this predictor's statistics."""
+        return encode_history(history, self.stats)
 
     def decode(self, pose: torch.Tensor, hip: torch.Tensor, origin: torch.Tensor) -> torch.Tensor:
-        """Normalised ``pose (B, N, T, P)``, ``hip (B, N, T, 3)`` and the last observed hip
-        ``origin (B, 3)`` -> global joints ``(B, N, T, J, 3)``."""
-        s = self.stats
-        root = hip * s["hip_std"] + s["hip_mean"] + origin[:, None, None]
-        relative = (pose * s["pose_std"] + s["pose_mean"]).unflatten(-1, (-1, 3))
-        return torch.cat([root[..., None, :], relative + root[..., None, :]], dim=-2)
+        """:func:`decode_future` with this predictor's statistics."""
+        return decode_future(pose, hip, origin, self.stats)
 
     @torch.inference_mode()
     def predict_numpy(self, observed: np.ndarray) -> np.ndarray:
@@ -99,23 +116,28 @@ class Predictor:
     def __call__(self, history: np.ndarray | torch.Tensor) -> Prediction:
         """``history (T_obs, J, 3)`` or ``(B, T_obs, J, 3)``, global, metres, at ``protocol.fps``.
 
-        Only the last ``T_obs`` frames are used; fewer is an error.
+        Only the last ``T_obs`` frames are used; fewer is an error. A few missing (NaN) joints
+        are filled from the neighbouring frames with a warning (see :mod:`dmmgan.missing`).
         """
         array = history.detach().cpu().numpy() if isinstance(history, torch.Tensor) else np.asarray(history)
         single = array.ndim == 3
         batch = array[None] if single else array
-        needed = self.protocol.observed_frames
-        if batch.ndim != 4:
-            raise ValueError(f"history must have shape (T_obs, J, 3) or (B, T_obs, J, 3), got {array.shape}")
+        needed, num_joints = self.protocol.observed_frames, self.skeleton.num_joints
+        if batch.ndim != 4 or batch.shape[2:] != (num_joints, 3):
+            raise ValueError(f"history must have shape (T_obs, {num_joints}, 3) or "
+                             f"(B, T_obs, {num_joints}, 3), got {array.shape}")
         if batch.shape[1] < needed:
             raise ValueError(f"history has {batch.shape[1]} frames; the model needs the last "
                              f"{needed} ({needed / self.protocol.fps:g} s at {self.protocol.fps:g} FPS)")
         batch = batch[:, -needed:]
-        try:
-            for index, item in enumerate(batch):
-                validate_sequence(f"history/{index}", item, self.skeleton)
-        except DataError as error:
-            raise ValueError(str(error).replace("sequence 'history/", "history item '")) from error
+        names = ["history"] if single else [f"history item {index}" for index in range(len(batch))]
+        if np.issubdtype(batch.dtype, np.floating) and np.isnan(batch).any():
+            batch = np.stack([fill_missing_joints(item, name) for item, name in zip(batch, names)])
+            warnings.warn("the history has missing (NaN) joints; they were filled from the "
+                          "neighbouring frames (see dmmgan.missing)", MissingJointsWarning,
+                          stacklevel=2)
+        # A DataError is a ValueError.
+        batch = np.stack([validate_joints(name, item, self.skeleton) for item, name in zip(batch, names)])
         joints = self.predict_numpy(batch)
         if single:
             joints = joints[0]

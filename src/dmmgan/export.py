@@ -1,0 +1,112 @@
+"""Exporting a trained predictor for deployment: TorchScript or ONNX.
+
+Both formats hold :class:`GlobalGenerator`: the global history ``(B, T_obs, J, 3)`` in metres
+in, the global joints of the ``N`` futures ``(B, N, T_pred, J, 3)`` out, the normalisation
+baked in as buffers. The batch size is free; ``T_obs`` and ``J`` are fixed. Nothing else of
+:class:`~dmmgan.predict.Predictor` comes along: no input checks and no filling of missing
+joints, so feed it clean histories at the model's rate. The model's time loops are unrolled
+by tracing (``T_pred`` is fixed too).
+
+A JSON description (protocol, skeleton, shapes) travels with each file: TorchScript's
+``dmmgan.json`` extra file, ONNX's ``dmmgan`` metadata entry.
+
+- TorchScript: ``torch.jit.load(path)(history)``. torch (2.13) marks TorchScript deprecated in
+  favour of ``torch.export``; it still works, but ONNX is the longer-lived format.
+- ONNX (opset 17, input ``history``, output ``joints``): exported by torch's TorchScript-based
+  exporter (``dynamo=False``), which needs no ``onnxscript``; writing the metadata needs the
+  ``onnx`` package and running the file ``onnxruntime``: ``pip install 'dmmgan[export]'``.
+
+Both exporters are deprecated upstream, deliberately used here, so their deprecation notices
+are silenced during :func:`export`.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import warnings
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from dmmgan import __version__
+from dmmgan.predict import Predictor, decode_future, encode_history
+
+FORMATS = ("torchscript", "onnx")
+ONNX_OPSET = 17
+_STATS = ("pose_mean", "pose_std", "hip_mean", "hip_std")
+
+
+class GlobalGenerator(nn.Module):
+    """The generator between global coordinates: ``history (B, T_obs, J, 3)`` ->
+    ``joints (B, N, T_pred, J, 3)``, metres, z up. Holds a copy of the predictor's model."""
+
+    def __init__(self, predictor: Predictor) -> None:
+        super().__init__()
+        self.model = copy.deepcopy(predictor.model).cpu().eval()
+        for name in _STATS:
+            self.register_buffer(name, predictor.stats[name].detach().cpu().clone())
+
+    def forward(self, history: torch.Tensor) -> torch.Tensor:
+        stats = {name: getattr(self, name) for name in _STATS}
+        pose, hip = self.model(*encode_history(history, stats))
+        return decode_future(pose, hip, history[:, -1, 0], stats)
+
+
+def describe(predictor: Predictor) -> dict[str, Any]:
+    """The JSON description stored with an exported file."""
+    protocol = predictor.protocol
+    joints = predictor.skeleton.num_joints
+    return {
+        "dmmgan_version": __version__,
+        "protocol": protocol.to_dict(),
+        "fps": protocol.fps,
+        "skeleton": predictor.skeleton.to_dict(),
+        "input": {"name": "history", "shape": ["B", protocol.observed_frames, joints, 3],
+                  "meaning": "global joint positions, metres, z up, at fps"},
+        "output": {"name": "joints",
+                   "shape": ["B", protocol.num_samples, protocol.predicted_frames, joints, 3],
+                   "meaning": "global joint positions of N futures, frame k at (k + 1) / fps "
+                              "seconds after the last observed frame"},
+    }
+
+
+def export(predictor: Predictor, path: str | Path, format: str) -> Path:
+    """Write ``predictor``'s generator to ``path`` as ``format`` (``"torchscript"`` or
+    ``"onnx"``); returns the path."""
+    if format not in FORMATS:
+        raise ValueError(f"unknown export format {format!r}; valid: {', '.join(FORMATS)}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    module = GlobalGenerator(predictor)
+    protocol = predictor.protocol
+    # Batch 2, not 1, so that nothing specialises on a batch of one.
+    example = torch.zeros(2, protocol.observed_frames, predictor.skeleton.num_joints, 3)
+    description = json.dumps(describe(predictor))
+    with warnings.catch_warnings():
+        # The model's shape checks become constants of the trace: true for any batch size.
+        warnings.simplefilter("ignore", torch.jit.TracerWarning)
+        warnings.simplefilter("ignore", DeprecationWarning)
+        if format == "torchscript":
+            with torch.no_grad():
+                traced = torch.jit.trace(module, example)
+            torch.jit.save(traced, str(path), _extra_files={"dmmgan.json": description})
+        else:
+            _export_onnx(module, example, path, description)
+    return path
+
+
+def _export_onnx(module: nn.Module, example: torch.Tensor, path: Path, description: str) -> None:
+    try:
+        import onnx
+    except ImportError as error:
+        raise ValueError("ONNX export needs the onnx package: pip install 'dmmgan[export]'") from error
+    torch.onnx.export(module, (example,), str(path), dynamo=False, opset_version=ONNX_OPSET,
+                      input_names=["history"], output_names=["joints"],
+                      dynamic_axes={"history": {0: "batch"}, "joints": {0: "batch"}})
+    model = onnx.load(str(path))
+    entry = model.metadata_props.add()
+    entry.key, entry.value = "dmmgan", description
+    onnx.save(model, str(path))

@@ -1,0 +1,71 @@
+"""Exported generators (TorchScript, ONNX) give the eager predictor's futures."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from dmmgan.cli import main
+from dmmgan.export import export
+from dmmgan.protocols import get_protocol
+from dmmgan.windows import make_windows
+
+# torch.jit.load is deprecated in torch 2.13, but TorchScript is what this test loads.
+pytestmark = pytest.mark.filterwarnings("ignore:`torch.jit.load` is deprecated:DeprecationWarning")
+
+# Exported and eager outputs agree to float32 round-off (about 1e-6 m); the bound is 0.1 mm.
+ATOL_METRES = 1e-4
+
+
+@pytest.fixture(scope="module")
+def histories(synthetic_archive) -> np.ndarray:
+    """Three test histories ``(3, T_obs, 17, 3)``."""
+    windows = make_windows(synthetic_archive, get_protocol("dmmgan"), "test")
+    return windows.gather(np.array([0, 40, 80]))[:, :get_protocol("dmmgan").observed_frames]
+
+
+def test_torchscript_matches_the_eager_model_for_any_batch(tiny_predictor, histories, tmp_path):
+    path = export(tiny_predictor, tmp_path / "model.pt", "torchscript")
+    extra = {"dmmgan.json": ""}
+    loaded = torch.jit.load(str(path), _extra_files=extra)
+    description = json.loads(extra["dmmgan.json"])
+    assert description["fps"] == 10 and description["input"]["shape"] == ["B", 5, 17, 3]
+    assert description["skeleton"]["name"] == "h36m-17"
+    expected = tiny_predictor.predict_numpy(histories)
+    with torch.inference_mode():
+        for batch in (histories, histories[:1]):
+            joints = loaded(torch.from_numpy(batch)).numpy()
+            assert joints.shape == (len(batch), 10, 20, 17, 3)
+            np.testing.assert_allclose(joints, expected[:len(batch)], atol=ATOL_METRES, rtol=0)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("onnxruntime") is None
+                    or importlib.util.find_spec("onnx") is None,
+                    reason="onnx and onnxruntime are not installed (pip install 'dmmgan[export]')")
+def test_onnx_matches_the_eager_model_for_any_batch(tiny_predictor, histories, tmp_path):
+    import onnx
+    import onnxruntime
+
+    path = export(tiny_predictor, tmp_path / "model.onnx", "onnx")
+    metadata = {entry.key: entry.value for entry in onnx.load(str(path)).metadata_props}
+    assert json.loads(metadata["dmmgan"])["output"]["shape"] == ["B", 10, 20, 17, 3]
+    session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    assert [i.name for i in session.get_inputs()] == ["history"]
+    expected = tiny_predictor.predict_numpy(histories)
+    for batch in (histories, histories[:1]):
+        (joints,) = session.run(None, {"history": batch.astype(np.float32)})
+        np.testing.assert_allclose(joints, expected[:len(batch)], atol=ATOL_METRES, rtol=0)
+
+
+def test_the_export_command_writes_the_file(tiny_checkpoint, tmp_path, capsys):
+    out = tmp_path / "deploy" / "model.pt"
+    main(["export", "--checkpoint", str(tiny_checkpoint), "--format", "torchscript", "--out", str(out)])
+    assert out.is_file() and "history (B, 5, 17, 3) -> joints (B, 10, 20, 17, 3)" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["export", "--checkpoint", str(tiny_checkpoint), "--format", "tflite", "--out", str(out)])
+    with pytest.raises(ValueError, match="unknown export format"):
+        export(None, out, "tflite")  # type: ignore[arg-type]
