@@ -10,7 +10,7 @@ DATA ?= synthetic
 venv:
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	@$(BIN)/python -m pip install --quiet --disable-pip-version-check "torch==2.13.0"
-	@$(BIN)/python -m pip install --quiet --disable-pip-version-check -e ".[test]"
+	@$(BIN)/python -m pip install --quiet --disable-pip-version-check -e ".[test,export]"
 
 demo: venv
 	$(BIN)/dmmgan demo --data $(DATA)

@@ -30,8 +30,10 @@ def test_a_50hz_stream_predicts_every_fifth_frame_like_the_predictor(tiny_predic
     stream = StreamingPredictor(tiny_predictor)
     assert stream.last_frame_time is None
     predicted_at = []
+    buffer = np.empty_like(motion[0])  # a tracker that reuses one output array
     for index, frame in enumerate(motion[:60]):
-        prediction = stream.push(frame, T0 + index / 50)
+        buffer[:] = frame
+        prediction = stream.push(buffer, T0 + index / 50)
         if prediction is None:
             continue
         predicted_at.append(index)

@@ -182,3 +182,18 @@ def test_predictor_rejects_bad_histories(tmp_path, tiny_config, archive):
     batch = predictor(np.stack([history, history]))
     assert batch.joints.shape == (2, 10, 20, 17, 3) and batch.hip.shape == (2, 10, 20, 3)
     np.testing.assert_allclose(batch.times, np.arange(1, 21) / 10)
+
+
+def test_training_batches_are_relative_to_the_last_observed_frame(archive):
+    from dmmgan.train import build_trainer, make_batch
+    from dmmgan.windows import make_windows
+
+    protocol = get_protocol("dmmgan")
+    windows = make_windows(archive, protocol, "train")
+    trainer = build_trainer(RunConfig(), protocol, archive, windows)
+    batch = make_batch(trainer, windows)
+    stats = trainer.predictor.stats
+    hip = torch.cat([batch["observed_hip"], batch["future_hip"]], 1) * stats["hip_std"] + stats["hip_mean"]
+    torch.testing.assert_close(hip[:, protocol.observed_frames - 1], torch.zeros(len(hip), 3),
+                               atol=1e-5, rtol=0)
+    assert hip[:, -1].norm(dim=-1).max() > 0.1  # the future moves away from that origin

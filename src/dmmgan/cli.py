@@ -114,7 +114,18 @@ def _demo(args: argparse.Namespace) -> None:
     results = {name: evaluate(predict, windows, progress=False) for name, predict in methods.items()}
     print(format_table(results))
     (out / "results.json").write_text(json.dumps(results, indent=2))
+
+    from dmmgan.viz import plot_metrics, predict_scene, save_motion
+
+    # A test window a few seconds into a walk, where the futures fan out the most visibly.
+    walks = [i for i, key in enumerate(windows.keys) if "Walking" in key and windows.starts[i] >= 250]
+    index = walks[0] if walks else 0
+    title = f"{windows.keys[index]} from frame {windows.starts[index]} (test window {index})"
+    scene = predict_scene(Predictor.from_checkpoint(best), windows.gather(slice(index, index + 1))[0], title)
+    pictures = [save_motion(scene, out / "futures.gif"), save_motion(scene, out / "futures.png"),
+                plot_metrics(results, out / "metrics.png")]
     print(f"checkpoint: {best}\nresults:    {out / 'results.json'}")
+    print("pictures:   " + ", ".join(str(path) for path in pictures))
 
 
 def _export(args: argparse.Namespace) -> None:

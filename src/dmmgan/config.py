@@ -68,7 +68,7 @@ class TrainConfig:
     # T_pred); applied for the first similarity_fraction of the budget (the paper's M steps).
     similarity_variant: str = "hinge"
     similarity_weight: float = 1.0
-    similarity_epsilon: float = 0.25
+    similarity_epsilon: float = 0.2
     similarity_fraction: float = 0.6
     # Rotating each training window about the vertical axis by a random angle.
     augment_rotation: bool = False

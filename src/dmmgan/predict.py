@@ -46,12 +46,13 @@ class Prediction:
     fps: float
 
 
-def encode_history(history: torch.Tensor, stats: Mapping[str, torch.Tensor]
-                   ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Global ``history (B, T_obs, J, 3)`` -> normalised ``pose (B, T_obs, P)`` and
-    ``hip (B, T_obs, 3)`` (relative to the hip at the last frame)."""
+def encode_history(history: torch.Tensor, stats: Mapping[str, torch.Tensor],
+                   last_observed: int = -1) -> tuple[torch.Tensor, torch.Tensor]:
+    """Global ``history (B, T, J, 3)`` -> normalised ``pose (B, T, P)`` and ``hip (B, T, 3)``,
+    the hip relative to the hip at frame ``last_observed``: by default the last frame, as for
+    an observed history; a whole training window passes ``T_obs - 1``."""
     pose = (history[:, :, 1:] - history[:, :, :1]).flatten(2)
-    hip = history[:, :, 0] - history[:, -1:, 0]
+    hip = history[:, :, 0] - history[:, last_observed, None, 0]
     return (pose - stats["pose_mean"]) / stats["pose_std"], (hip - stats["hip_mean"]) / stats["hip_std"]
 
 
@@ -98,9 +99,10 @@ class Predictor:
         return cls(model=model, normalizer=normalizer, protocol=protocol, skeleton=skeleton,
                    device=device)
 
-    def encode(self, history: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def encode(self, history: torch.Tensor, last_observed: int = -1
+               ) -> tuple[torch.Tensor, torch.Tensor]:
         """:func:`encode_history` with this predictor's statistics."""
-        return encode_history(history, self.stats)
+        return encode_history(history, self.stats, last_observed)
 
     def decode(self, pose: torch.Tensor, hip: torch.Tensor, origin: torch.Tensor) -> torch.Tensor:
         """:func:`decode_future` with this predictor's statistics."""

@@ -113,7 +113,8 @@ class StreamingPredictor:
                              f"for skeleton {skeleton.name!r}")
         if np.issubdtype(frame.dtype, np.floating) and np.isnan(frame).any():
             frame = self._filled(frame, timestamp, name)
-        return validate_joints(name, frame[None], skeleton)[0]
+        # A copy: trackers often write each frame into the same buffer.
+        return validate_joints(name, frame[None], skeleton)[0].copy()
 
     def _filled(self, frame: np.ndarray, timestamp: float, name: str) -> np.ndarray:
         """``frame (J, 3)`` with its NaN joints filled from the previous frame of the stream."""

@@ -149,7 +149,7 @@ def make_batch(trainer: Trainer, windows: WindowSet) -> dict[str, torch.Tensor]:
         cos, sin, zero, one = angle.cos(), angle.sin(), torch.zeros_like(angle), torch.ones_like(angle)
         rotation = torch.stack([cos, -sin, zero, sin, cos, zero, zero, zero, one], -1).view(-1, 3, 3)
         motion = torch.einsum("bij,btkj->btki", rotation, motion)
-    pose, hip = trainer.predictor.encode(motion)
+    pose, hip = trainer.predictor.encode(motion, last_observed=t_obs - 1)
     future = motion[:, t_obs:]
     return {"observed_pose": pose[:, :t_obs], "observed_hip": hip[:, :t_obs],
             "future_pose": pose[:, t_obs:], "future_hip": hip[:, t_obs:],

@@ -40,7 +40,7 @@ METRICS_INCHES = (11.0, 4.5)  # at 100 dpi: 1100 x 450 pixels
 OBSERVED_COLOR = "#4a6fa5"
 TRUTH_COLOR = "black"
 CONTEXT_COLOR = "#c4c4c4"
-GRID_METRES = 0.5  # the spacing of the grid lines of every 3D view
+GRID_STEPS = (0.25, 0.5, 1.0, 2.0, 5.0)  # metres between grid lines: at most 8 per axis
 _ELEVATION, _AZIMUTH = 14.0, -62.0  # the fixed camera of every 3D view
 _MIN_SPAN = 1.2  # metres: the smallest floor extent shown, so a person standing still fits
 
@@ -126,10 +126,17 @@ def _limits(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return low, high
 
 
+def grid_step(low: np.ndarray, high: np.ndarray) -> float:
+    """Metres between the grid lines of a 3D view of ``low``-``high``: the smallest of
+    ``GRID_STEPS`` that draws at most 8 lines along each axis."""
+    span = float((high - low).max())
+    return next((step for step in GRID_STEPS if span / step <= 8), GRID_STEPS[-1])
+
+
 def _axes_3d(figure: Figure, position: Any, low: np.ndarray, high: np.ndarray, *,
              labels: bool, zoom: float) -> Axes:
     """A 3D axes with equal scale on all axes, bounded by ``low``/``high``, the fixed camera
-    and a grid line every ``GRID_METRES``; tick labels only with ``labels``."""
+    and a grid line every :func:`grid_step`; tick labels only with ``labels``."""
     ax = figure.add_subplot(position, projection="3d")
     ax.set_xlim(low[0], high[0])
     ax.set_ylim(low[1], high[1])
@@ -138,7 +145,7 @@ def _axes_3d(figure: Figure, position: Any, low: np.ndarray, high: np.ndarray, *
     ax.view_init(elev=_ELEVATION, azim=_AZIMUTH)
     ax.tick_params(labelsize=7, pad=0)
     for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
-        axis.set_major_locator(MultipleLocator(GRID_METRES))
+        axis.set_major_locator(MultipleLocator(grid_step(low, high)))
         axis.set_pane_color((0.96, 0.96, 0.96, 1.0))
         if labels:
             axis.set_label_text(f"{axis.axis_name} (m)", fontsize=8)
@@ -177,12 +184,10 @@ def _save_animation(scene: Scene, path: Path, dpi: int) -> None:
         figure.suptitle(scene.title, fontsize=10, x=0.02, y=0.985, ha="left")
 
     def draw(frame: int) -> None:
-        seconds = scene.time(frame)
-        phase = "observed" if frame < observed_count else "predicted"
-        ax.set_title(f"t = {seconds:+.1f} s ({phase})", fontsize=11, loc="right")
-        past = scene.observed[:min(frame + 1, observed_count), 0]
-        observed_hip.set_data_3d(*_floor(past))
         observing = frame < observed_count
+        ax.set_title(f"t = {scene.time(frame):+.1f} s ({'observed' if observing else 'predicted'})",
+                     fontsize=11, loc="right")
+        observed_hip.set_data_3d(*_floor(scene.observed[:min(frame + 1, observed_count), 0]))
         observed_body.set_visible(observing)
         for body in (*sample_bodies, truth_body):
             body.set_visible(not observing)
@@ -197,8 +202,8 @@ def _save_animation(scene: Scene, path: Path, dpi: int) -> None:
             hip.set_data_3d(*_floor(np.concatenate([last, sample[:step + 1, 0]])))
             body.set_segments(_bones(sample[step], skeleton))
 
-    writer = animation.PillowWriter(fps=scene.fps) if path.suffix.lower() == ".gif" \
-        else animation.FFMpegWriter(fps=scene.fps)
+    gif = path.suffix.lower() == ".gif"
+    writer = animation.PillowWriter(fps=scene.fps) if gif else animation.FFMpegWriter(fps=scene.fps)
     with writer.saving(figure, str(path), dpi):
         for frame in range(scene.num_frames):
             draw(frame)
@@ -212,6 +217,7 @@ def grid_shape(panels: int) -> tuple[int, int]:
 
 
 def _save_summary(scene: Scene, path: Path, dpi: int) -> None:
+    """The grid: the final pose of the ground truth and of each sample, then the top view."""
     skeleton, samples = scene.skeleton, scene.predicted
     colors = sample_colors(len(samples))
     rows, columns = grid_shape(len(samples) + 2)
@@ -247,7 +253,7 @@ def _save_summary(scene: Scene, path: Path, dpi: int) -> None:
     seconds = len(scene.future) / scene.fps
     figure.suptitle(f"{scene.title + ': ' if scene.title else ''}poses at t = +{seconds:.1f} s\n"
                     "light grey: last observed pose; faint black: ground truth; "
-                    f"floor lines: hip paths; grid: {GRID_METRES:g} m", fontsize=10)
+                    f"floor lines: hip paths; grid: {grid_step(low, high):g} m", fontsize=10)
     figure.savefig(path, dpi=dpi)
 
 
