@@ -100,10 +100,18 @@ critic_layers = 1
 steps = 2
 batch_size = 8
 log_every = 1
-validate_every = 100
-checkpoint_every = 100
+validate_every = 4
+checkpoint_every = 2
 num_threads = 1
 """
+
+
+@pytest.fixture
+def tiny_config_path(tmp_path: Path) -> Path:
+    """A TOML file with :data:`TINY_CONFIG`, for runs through the command line."""
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY_CONFIG)
+    return path
 
 
 @pytest.fixture(scope="session")

@@ -15,44 +15,9 @@ import torch
 
 from dmmgan.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from dmmgan.config import ConfigError, RunConfig
-from dmmgan.data import load_archive
 from dmmgan.predict import Predictor
 from dmmgan.protocols import get_protocol
 from dmmgan.train import train
-
-TINY = """
-[model]
-d_model = 16
-num_heads = 2
-num_layers = 1
-feedforward_dim = 16
-prior_dim = 8
-gru_hidden = 16
-hip_d_model = 8
-hip_gru_hidden = 8
-critic_d_model = 16
-critic_layers = 1
-
-[train]
-batch_size = 8
-log_every = 1
-validate_every = 4
-checkpoint_every = 2
-num_threads = 1
-"""
-
-
-@pytest.fixture(scope="module")
-def archive():
-    return load_archive("synthetic")
-
-
-@pytest.fixture
-def tiny_config(tmp_path: Path) -> Path:
-    path = tmp_path / "tiny.toml"
-    path.write_text(TINY)
-    return path
-
 
 def _train_cli(out: Path, config: Path, steps: int, *extra: str) -> subprocess.Popen:
     command = [sys.executable, "-m", "dmmgan.cli", "train", "--data", "synthetic", "--out", str(out),
@@ -64,13 +29,13 @@ def _weights(path: Path) -> dict[str, torch.Tensor]:
     return load_checkpoint(path)["model"]
 
 
-def test_checkpoint_round_trip_gives_identical_outputs(tmp_path, tiny_config, archive):
-    config = RunConfig.from_file(tiny_config)
+def test_checkpoint_round_trip_gives_identical_outputs(tmp_path, tiny_config_path, synthetic_archive):
+    config = RunConfig.from_file(tiny_config_path)
     config.train.steps = 3
-    best = train(config, archive=archive, protocol=get_protocol("dmmgan"), out=tmp_path / "run",
+    best = train(config, archive=synthetic_archive, protocol=get_protocol("dmmgan"), out=tmp_path / "run",
                  progress=False)
     predictor = Predictor.from_checkpoint(best)
-    history = archive.sequences["S9/Walking 1"][:25:5]  # 5 frames at 10 FPS
+    history = synthetic_archive.sequences["S9/Walking 1"][:25:5]  # 5 frames at 10 FPS
     first, second = predictor(history), Predictor.from_checkpoint(best)(history)
     assert first.joints.shape == (10, 20, 17, 3)
     np.testing.assert_array_equal(first.joints, second.joints)
@@ -83,13 +48,13 @@ def test_checkpoint_round_trip_gives_identical_outputs(tmp_path, tiny_config, ar
     assert saved.train.steps == 3 and saved.model.gru_hidden == 16
 
 
-def test_resume_after_sigkill_matches_an_uninterrupted_run(tmp_path, tiny_config):
+def test_resume_after_sigkill_matches_an_uninterrupted_run(tmp_path, tiny_config_path):
     steps = 16
-    reference = _train_cli(tmp_path / "reference", tiny_config, steps)
+    reference = _train_cli(tmp_path / "reference", tiny_config_path, steps)
     assert reference.wait(timeout=300) == 0, reference.stderr.read()
 
     out = tmp_path / "killed"
-    process = _train_cli(out, tiny_config, steps)
+    process = _train_cli(out, tiny_config_path, steps)
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline:
         if (out / "last.pt").exists() and load_checkpoint(out / "last.pt")["state"]["step"] >= 4:
@@ -103,9 +68,9 @@ def test_resume_after_sigkill_matches_an_uninterrupted_run(tmp_path, tiny_config
     assert 4 <= killed_at < steps
 
     # A plain restart refuses to overwrite the run; --resume continues it.
-    again = _train_cli(out, tiny_config, steps)
+    again = _train_cli(out, tiny_config_path, steps)
     assert again.wait(timeout=300) != 0 and "--resume" in again.stderr.read()
-    resumed = _train_cli(out, tiny_config, steps, "--resume")
+    resumed = _train_cli(out, tiny_config_path, steps, "--resume")
     assert resumed.wait(timeout=300) == 0, resumed.stderr.read()
 
     assert load_checkpoint(out / "last.pt")["state"]["step"] == steps
@@ -116,7 +81,7 @@ def test_resume_after_sigkill_matches_an_uninterrupted_run(tmp_path, tiny_config
     assert len(logged) == steps  # the steps after the checkpoint were dropped, then redone
 
 
-def test_corrupt_and_mismatched_checkpoints_get_clear_errors(tmp_path, tiny_config, archive):
+def test_corrupt_and_mismatched_checkpoints_get_clear_errors(tmp_path, tiny_config_path, synthetic_archive):
     garbage = tmp_path / "garbage.pt"
     garbage.write_bytes(b"not a checkpoint at all")
     with pytest.raises(CheckpointError, match="corrupt or not a dmmgan checkpoint"):
@@ -124,9 +89,9 @@ def test_corrupt_and_mismatched_checkpoints_get_clear_errors(tmp_path, tiny_conf
     with pytest.raises(CheckpointError, match="does not exist"):
         Predictor.from_checkpoint(tmp_path / "missing.pt")
 
-    config = RunConfig.from_file(tiny_config)
+    config = RunConfig.from_file(tiny_config_path)
     config.train.steps = 2
-    best = train(config, archive=archive, protocol=get_protocol("dmmgan"), out=tmp_path / "run",
+    best = train(config, archive=synthetic_archive, protocol=get_protocol("dmmgan"), out=tmp_path / "run",
                  progress=False)
     truncated = tmp_path / "truncated.pt"
     truncated.write_bytes(best.read_bytes()[: best.stat().st_size // 2])
@@ -164,13 +129,13 @@ def test_configs_reject_unknown_and_derived_keys(tmp_path):
     assert RunConfig.from_file(saved) == config
 
 
-def test_predictor_rejects_bad_histories(tmp_path, tiny_config, archive):
-    config = RunConfig.from_file(tiny_config)
+def test_predictor_rejects_bad_histories(tmp_path, tiny_config_path, synthetic_archive):
+    config = RunConfig.from_file(tiny_config_path)
     config.train.steps = 1
     predictor = Predictor.from_checkpoint(
-        train(config, archive=archive, protocol=get_protocol("dmmgan"), out=tmp_path / "run",
+        train(config, archive=synthetic_archive, protocol=get_protocol("dmmgan"), out=tmp_path / "run",
               progress=False))
-    history = archive.sequences["S9/Walking 1"][:25:5]
+    history = synthetic_archive.sequences["S9/Walking 1"][:25:5]
     with pytest.raises(ValueError, match="needs the last 5"):
         predictor(history[:3])
     with pytest.raises(ValueError, match="shape"):
@@ -184,13 +149,13 @@ def test_predictor_rejects_bad_histories(tmp_path, tiny_config, archive):
     np.testing.assert_allclose(batch.times, np.arange(1, 21) / 10)
 
 
-def test_training_batches_are_relative_to_the_last_observed_frame(archive):
+def test_training_batches_are_relative_to_the_last_observed_frame(synthetic_archive):
     from dmmgan.train import build_trainer, make_batch
     from dmmgan.windows import make_windows
 
     protocol = get_protocol("dmmgan")
-    windows = make_windows(archive, protocol, "train")
-    trainer = build_trainer(RunConfig(), protocol, archive, windows)
+    windows = make_windows(synthetic_archive, protocol, "train")
+    trainer = build_trainer(RunConfig(), protocol, synthetic_archive, windows)
     batch = make_batch(trainer, windows)
     stats = trainer.predictor.stats
     hip = torch.cat([batch["observed_hip"], batch["future_hip"]], 1) * stats["hip_std"] + stats["hip_mean"]
