@@ -19,9 +19,9 @@ from dmmgan.predict import Predictor
 from dmmgan.protocols import get_protocol
 from dmmgan.train import train
 
-def _train_cli(out: Path, config: Path, steps: int, *extra: str) -> subprocess.Popen:
+def _train_cli(out: Path, config: Path | None, steps: int, *extra: str) -> subprocess.Popen:
     command = [sys.executable, "-m", "dmmgan.cli", "train", "--data", "synthetic", "--out", str(out),
-               "--config", str(config), "--steps", str(steps), *extra]
+               *(["--config", str(config)] if config else []), "--steps", str(steps), *extra]
     return subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 
 
@@ -70,7 +70,9 @@ def test_resume_after_sigkill_matches_an_uninterrupted_run(tmp_path, tiny_config
     # A plain restart refuses to overwrite the run; --resume continues it.
     again = _train_cli(out, tiny_config_path, steps)
     assert again.wait(timeout=300) != 0 and "--resume" in again.stderr.read()
-    resumed = _train_cli(out, tiny_config_path, steps, "--resume")
+    changed = _train_cli(out, tiny_config_path, steps, "--resume")
+    assert changed.wait(timeout=300) != 0 and "keeps its saved config" in changed.stderr.read()
+    resumed = _train_cli(out, None, steps, "--resume")
     assert resumed.wait(timeout=300) == 0, resumed.stderr.read()
 
     assert load_checkpoint(out / "last.pt")["state"]["step"] == steps

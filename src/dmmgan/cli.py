@@ -75,16 +75,18 @@ def _train(args: argparse.Namespace) -> None:
     from dmmgan.config import RunConfig
     from dmmgan.train import train
 
-    config = RunConfig.from_file(args.config) if args.config else RunConfig()
-    overrides = {"variant": args.variant, "steps": args.steps, "minutes": args.minutes,
-                 "seed": args.seed}
-    for name, value in overrides.items():
-        if value is not None:
-            setattr(config.train, name, value)
-    config.train.__post_init__()
+    if args.resume and (args.config or args.variant or args.seed is not None):
+        raise SystemExit("dmmgan train: a resumed run keeps its saved config; only --steps and "
+                         "--minutes may change")
+    config = None
+    if not args.resume:
+        config = RunConfig.from_file(args.config) if args.config else RunConfig()
+        config.train.variant = args.variant or config.train.variant
+        config.train.seed = config.train.seed if args.seed is None else args.seed
+        config.train.__post_init__()
     archive = load_archive(args.data)
     best = train(config, archive=archive, protocol=get_protocol(args.protocol), out=args.out,
-                 resume=args.resume)
+                 resume=args.resume, steps=args.steps, minutes=args.minutes)
     print(f"best checkpoint: {best}")
 
 
@@ -98,13 +100,12 @@ def _demo(args: argparse.Namespace) -> None:
 
     archive = load_archive(args.data)
     protocol = get_protocol("dmmgan")
-    config = RunConfig()
-    config.train.steps, config.train.minutes = args.steps, args.minutes
     out = Path(args.out)
     resume = (out / "last.pt").exists()
     print(f"1/2 training DMMGAN on {archive.source} for at most {args.minutes:g} minutes "
           f"({args.steps} steps){' (resuming)' if resume else ''} -> {out}")
-    best = train(config, archive=archive, protocol=protocol, out=out, resume=resume)
+    best = train(None if resume else RunConfig(), archive=archive, protocol=protocol, out=out,
+                 resume=resume, steps=args.steps, minutes=args.minutes)
     print(f"2/2 evaluating on the test split ({protocol.name} protocol)")
     windows = make_windows(archive, protocol, "test")
     methods = {name: make_baseline(name, predicted_frames=protocol.predicted_frames,
