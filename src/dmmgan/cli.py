@@ -49,7 +49,10 @@ def _evaluate(args: argparse.Namespace) -> None:
         if args.protocol is not None and args.protocol != protocol.name:
             raise SystemExit(f"dmmgan evaluate: the checkpoint was trained for protocol "
                              f"{protocol.name!r}, not {args.protocol!r}")
-        predict, name = predictor.predict_numpy, Path(args.checkpoint).stem
+        checkpoint = Path(args.checkpoint)
+        # runs/NAME/best.pt is named NAME; any other file by its own name.
+        name = checkpoint.parent.name if checkpoint.stem in ("best", "last") else checkpoint.stem
+        predict = predictor.predict_numpy
     else:
         protocol = get_protocol(args.protocol or "dmmgan")
         predict = make_baseline(args.method, predicted_frames=protocol.predicted_frames,
