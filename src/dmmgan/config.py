@@ -37,7 +37,8 @@ class ConfigError(ValueError):
 
 @dataclass
 class TrainConfig:
-    """The training loop's knobs. Defaults are the ones the reported runs used."""
+    """The training loop's knobs. Defaults are the ones the reported runs used, except for the
+    budget (steps, minutes) and threads, which ``benchmarks/configs/*.toml`` set per run."""
 
     # dmmgan: all five losses; mmgan: no similarity loss; hip-only: the hip module without
     # the predicted-pose encoder (the paper's ablations).
@@ -65,11 +66,13 @@ class TrainConfig:
     critic_samples: int = 1
     # Similarity loss: per-joint distance between the closest pair of samples, as a mean per
     # predicted frame in metres (the threshold on the paper's sum over frames is this times
-    # T_pred); applied for the first similarity_fraction of the budget (the paper's M steps).
+    # T_pred); applied for the first similarity_fraction of the step budget (the paper's M
+    # steps). The paper's own formula diverges and switching the loss off lets the diversity
+    # collapse (docs/RESULTS.md), hence the hinge variant, on throughout.
     similarity_variant: str = "hinge"
     similarity_weight: float = 1.0
     similarity_epsilon: float = 0.2
-    similarity_fraction: float = 0.6
+    similarity_fraction: float = 1.0
     # Rotating each training window about the vertical axis by a random angle.
     augment_rotation: bool = False
     log_every: int = 50
