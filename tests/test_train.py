@@ -146,6 +146,9 @@ def test_predictor_rejects_bad_histories(tmp_path, tiny_config_path, synthetic_a
         predictor(np.where(np.arange(17)[None, :, None] == 3, np.nan, history))
     with pytest.raises(ValueError, match="millimetres"):
         predictor(history * 1000)
+    assert predictor(history, num_samples=3).joints.shape == (3, 20, 17, 3)
+    with pytest.raises(ValueError, match="num_samples"):
+        predictor(history, num_samples=11)
     batch = predictor(np.stack([history, history]))
     assert batch.joints.shape == (2, 10, 20, 17, 3) and batch.hip.shape == (2, 10, 20, 3)
     np.testing.assert_allclose(batch.times, np.arange(1, 21) / 10)

@@ -115,8 +115,12 @@ class Predictor:
         pose, hip = self.model(*self.encode(history))
         return self.decode(pose, hip, history[:, -1, 0]).cpu().numpy()
 
-    def __call__(self, history: np.ndarray | torch.Tensor) -> Prediction:
+    def __call__(self, history: np.ndarray | torch.Tensor, num_samples: int | None = None) -> Prediction:
         """``history (T_obs, J, 3)`` or ``(B, T_obs, J, 3)``, global, metres, at ``protocol.fps``.
+
+        ``num_samples`` keeps the first ``num_samples`` of the model's N futures (all by
+        default). DMMGAN has no random input (its N priors are learned), so it takes no random
+        generator: the same history always gives the same futures.
 
         Only the last ``T_obs`` frames are used; fewer is an error. A few missing (NaN) joints
         are filled from the neighbouring frames with a warning (see :mod:`dmmgan.missing`).
@@ -125,6 +129,9 @@ class Predictor:
         single = array.ndim == 3
         batch = array[None] if single else array
         needed, num_joints = self.protocol.observed_frames, self.skeleton.num_joints
+        available = self.model.config.num_samples
+        if num_samples is not None and not 1 <= num_samples <= available:
+            raise ValueError(f"num_samples must be in [1, {available}] for this model, got {num_samples}")
         if batch.ndim != 4 or batch.shape[2:] != (num_joints, 3):
             raise ValueError(f"history must have shape (T_obs, {num_joints}, 3) or "
                              f"(B, T_obs, {num_joints}, 3), got {array.shape}")
@@ -140,7 +147,7 @@ class Predictor:
                           stacklevel=2)
         # A DataError is a ValueError.
         batch = np.stack([validate_joints(name, item, self.skeleton) for item, name in zip(batch, names)])
-        joints = self.predict_numpy(batch)
+        joints = self.predict_numpy(batch)[:, :num_samples]
         if single:
             joints = joints[0]
         hip = joints[..., 0, :]
