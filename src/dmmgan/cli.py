@@ -114,7 +114,8 @@ def _demo(args: argparse.Namespace) -> None:
     methods = {name: make_baseline(name, predicted_frames=protocol.predicted_frames,
                                    num_samples=protocol.num_samples)
                for name in ("zero-velocity", "constant-velocity")}
-    methods["dmmgan"] = Predictor.from_checkpoint(best).predict_numpy
+    predictor = Predictor.from_checkpoint(best)
+    methods["dmmgan"] = predictor.predict_numpy
     results = {name: evaluate(predict, windows, progress=False) for name, predict in methods.items()}
     print(format_table(results))
     (out / "results.json").write_text(json.dumps(results, indent=2))
@@ -124,8 +125,7 @@ def _demo(args: argparse.Namespace) -> None:
     # A test window a few seconds into a walk, where the futures fan out the most visibly.
     walks = [i for i, key in enumerate(windows.keys) if "Walking" in key and windows.starts[i] >= 250]
     index = walks[0] if walks else 0
-    title = f"{windows.keys[index]} from frame {windows.starts[index]} (test window {index})"
-    scene = predict_scene(Predictor.from_checkpoint(best), windows.gather(slice(index, index + 1))[0], title)
+    scene = predict_scene(predictor, *_window_motion(windows, index, "test"))
     pictures = [save_motion(scene, out / "futures.gif"), save_motion(scene, out / "futures.png"),
                 plot_metrics(results, out / "metrics.png")]
     print(f"checkpoint: {best}\nresults:    {out / 'results.json'}")
@@ -142,6 +142,12 @@ def _export(args: argparse.Namespace) -> None:
     print(f"wrote {path} ({args.format}): history (B, {protocol.observed_frames}, {joints}, 3) -> "
           f"joints (B, {protocol.num_samples}, {protocol.predicted_frames}, {joints}, 3), "
           f"metres, at {protocol.fps:g} FPS")
+
+
+def _window_motion(windows, index: int, split: str) -> tuple:
+    """Window ``index`` as ``(motion (T_obs + T_pred, J, 3), title)``."""
+    title = f"{windows.keys[index]} from frame {windows.starts[index]} ({split} window {index})"
+    return windows.gather(slice(index, index + 1))[0], title
 
 
 def _visualize(args: argparse.Namespace) -> None:
@@ -165,9 +171,7 @@ def _visualize(args: argparse.Namespace) -> None:
         windows = make_windows(archive, protocol, args.split)
         if not 0 <= args.window < len(windows):
             raise ValueError(f"--window must be in [0, {len(windows) - 1}] for the {args.split} split")
-        motion = windows.gather(slice(args.window, args.window + 1))[0]
-        title = (f"{windows.keys[args.window]} from frame {windows.starts[args.window]} "
-                 f"({args.split} window {args.window})")
+        motion, title = _window_motion(windows, args.window, args.split)
     path = save_motion(predict_scene(predictor, motion, title), args.out)
     print(f"wrote {path}")
 
