@@ -17,11 +17,8 @@ COLUMNS = [("apd", "APD"), ("ade", "ADE pose"), ("ade_hip", "ADE traj"), ("fde",
 
 
 def row(name: str, report: dict) -> str:
-    metrics, deterministic = report["metrics"], report["num_samples"] == 1
-    cells = []
-    for key, _ in COLUMNS:
-        not_applicable = deterministic and (key == "apd" or key.startswith("mm"))
-        cells.append("–" if not_applicable else f"{metrics[key]:.3f}")
+    metrics = report["metrics"]
+    cells = [f"{metrics[key]:.3f}" if key in metrics else "–" for key, _ in COLUMNS]
     return f"| {name} | {report['num_samples']} | " + " | ".join(cells) + " |"
 
 

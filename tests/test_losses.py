@@ -173,3 +173,55 @@ def test_gradient_penalty_interpolates_per_item() -> None:
     mixed = alpha * real + (1 - alpha) * fake
     expected = (mixed.flatten(1).norm(dim=1) - 1).pow(2).mean()
     assert penalty.item() == pytest.approx(expected.item())
+
+
+def test_gaussian_kl_by_hand() -> None:
+    from dmmgan.losses import gaussian_kl
+
+    # KL(N(0, 1) || N(0, 1)) = 0; KL(N(mu, s^2) || N(0, 1)) = 0.5 (mu^2 + s^2 - 1 - log s^2).
+    assert gaussian_kl(torch.zeros(2, 3), torch.zeros(2, 3)).tolist() == [0.0, 0.0]
+    mean = torch.tensor([[1.0, -2.0]])
+    log_variance = torch.tensor([[0.0, math.log(4.0)]])
+    expected = 0.5 * (1.0 + 0.0) + 0.5 * (4.0 + 4.0 - 1.0 - math.log(4.0))
+    assert gaussian_kl(mean, log_variance).item() == pytest.approx(expected)
+    # It agrees with torch.distributions.
+    normal = torch.distributions.Normal(mean, (0.5 * log_variance).exp())
+    prior = torch.distributions.Normal(torch.zeros(1, 2), torch.ones(1, 2))
+    assert gaussian_kl(mean, log_variance).item() == pytest.approx(
+        torch.distributions.kl_divergence(normal, prior).sum().item())
+
+
+def test_diversity_energy_by_hand() -> None:
+    from dmmgan.losses import diversity_energy
+
+    # Three one-frame samples at 0, 3 and 4 (along different axes): pair distances 3, 4, 5.
+    samples = torch.tensor([[[[0.0, 0.0]], [[3.0, 0.0]], [[0.0, 4.0]]]])  # (1, 3, 1, 2)
+    expected = (math.exp(-3 / 2) + math.exp(-4 / 2) + math.exp(-5 / 2)) / 3
+    assert diversity_energy(samples, scale=2.0).item() == pytest.approx(expected, rel=1e-5)
+    # Identical samples: energy 1, and a finite gradient.
+    same = torch.ones(2, 4, 3, 5, requires_grad=True)
+    energy = diversity_energy(same, scale=1.0)
+    assert energy.item() == pytest.approx(1.0, abs=1e-3)
+    energy.backward()
+    assert torch.isfinite(same.grad).all()
+
+
+def test_diversity_energy_gradient_pushes_samples_apart() -> None:
+    from dmmgan.losses import diversity_energy
+
+    samples = torch.tensor([[[[0.0]], [[1.0]]]], requires_grad=True)  # (1, 2, 1, 1)
+    diversity_energy(samples, scale=1.0).backward()
+    assert samples.grad[0, 0, 0, 0] > 0 > samples.grad[0, 1, 0, 0]  # descent separates them
+    with pytest.raises(ValueError, match="at least 2 samples"):
+        diversity_energy(torch.zeros(1, 1, 2, 3), scale=1.0)
+    with pytest.raises(ValueError, match="scale > 0"):
+        diversity_energy(torch.zeros(1, 2, 2, 3), scale=0.0)
+
+
+def test_sequence_sse_broadcasts_over_samples() -> None:
+    from dmmgan.losses import sequence_sse
+
+    target = torch.zeros(2, 3, 4)
+    pred = torch.ones(2, 5, 3, 4)
+    assert sequence_sse(pred, target).shape == (2, 5)
+    assert torch.all(sequence_sse(pred, target) == 12.0)

@@ -8,7 +8,9 @@ import sys
 from pathlib import Path
 
 from dmmgan.checkpoint import CheckpointError
+from dmmgan.config import VARIANTS
 from dmmgan.data import DataError, load_archive
+from dmmgan.methods import METHODS
 from dmmgan.protocols import PROTOCOLS, get_protocol
 from dmmgan.windows import SPLITS, make_windows
 
@@ -78,15 +80,13 @@ def _train(args: argparse.Namespace) -> None:
     from dmmgan.config import RunConfig
     from dmmgan.train import train
 
-    if args.resume and (args.config or args.variant or args.seed is not None):
+    if args.resume and (args.config or args.method or args.variant or args.seed is not None):
         raise SystemExit("dmmgan train: a resumed run keeps its saved config; only --steps and "
                          "--minutes may change")
     config = None
     if not args.resume:
-        config = RunConfig.from_file(args.config) if args.config else RunConfig()
-        config.train.variant = args.variant or config.train.variant
-        config.train.seed = config.train.seed if args.seed is None else args.seed
-        config.train.__post_init__()
+        config = RunConfig.load(args.config, method=args.method, variant=args.variant,
+                                seed=args.seed)
     archive = load_archive(args.data)
     best = train(config, archive=archive, protocol=get_protocol(args.protocol), out=args.out,
                  resume=args.resume, steps=args.steps, minutes=args.minutes)
@@ -204,11 +204,13 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--batch-size", type=int, default=64)
     evaluate.set_defaults(run=_evaluate)
 
-    train = commands.add_parser("train", help="train DMMGAN (or an ablation)")
+    train = commands.add_parser("train", help="train DMMGAN (or an ablation), or a baseline")
     train.add_argument("--data", default="synthetic", help="an .npz archive, or 'synthetic'")
     train.add_argument("--protocol", choices=list(PROTOCOLS), default="dmmgan")
     train.add_argument("--out", required=True, help="the run folder, e.g. runs/NAME")
-    train.add_argument("--variant", choices=["dmmgan", "mmgan", "hip-only"])
+    train.add_argument("--method", choices=list(METHODS),
+                       help="dmmgan (default), dlow (Adapted DLow) or stpotr (deterministic)")
+    train.add_argument("--variant", choices=list(VARIANTS), help="a DMMGAN ablation")
     train.add_argument("--config", help="a TOML file with [model], [train] and [split] tables")
     train.add_argument("--steps", type=int, help="training steps (default: the config's)")
     train.add_argument("--minutes", type=float, help="stop after this many minutes of training")

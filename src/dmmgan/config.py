@@ -1,14 +1,17 @@
 """Typed run configuration: one dataclass per component, filled from a TOML file and flags.
 
 A file has up to three tables, ``[model]``, ``[train]`` and ``[split]``, whose keys are the
-fields of :class:`~dmmgan.model.ModelConfig`, :class:`TrainConfig` and
-:class:`~dmmgan.windows.SplitConfig`. An unknown table or key is an error. The frame counts,
-the number of samples, the joint count and ``use_pose_for_hip`` come from the protocol, the
-skeleton and the variant, so a file may not set them.
+fields of the method's config (``train.method``: :class:`~dmmgan.model.ModelConfig` for
+DMMGAN, :class:`~dmmgan.dlow.DLowConfig`, :class:`~dmmgan.stpotr.STPOTRConfig`),
+:class:`TrainConfig` and :class:`~dmmgan.windows.SplitConfig`. An unknown table or key is an
+error. The frame counts, the number of samples, the joint count and ``use_pose_for_hip`` come
+from the protocol, the skeleton and the variant, so a file may not set them.
 
 >>> config = RunConfig.from_dict({"train": {"steps": 10}})
->>> config.train.steps, config.train.variant
-(10, 'dmmgan')
+>>> config.train.steps, config.train.method, config.train.variant
+(10, 'dmmgan', 'dmmgan')
+>>> type(RunConfig.load(None, method="dlow").model).__name__
+'DLowConfig'
 """
 
 from __future__ import annotations
@@ -20,13 +23,14 @@ from pathlib import Path
 from typing import Any
 
 from dmmgan.losses import SIMILARITY_VARIANTS
+from dmmgan.methods import METHODS, MethodConfig
 from dmmgan.model import ModelConfig
 from dmmgan.protocols import Protocol
 from dmmgan.skeleton import Skeleton
 from dmmgan.windows import SplitConfig
 
 VARIANTS = ("dmmgan", "mmgan", "hip-only")
-# ModelConfig fields that the protocol, the skeleton and the variant decide.
+# Model config fields that the protocol, the skeleton and the variant decide.
 DERIVED_MODEL_FIELDS = ("num_joints", "observed_frames", "predicted_frames", "num_samples",
                         "use_pose_for_hip")
 
@@ -38,10 +42,15 @@ class ConfigError(ValueError):
 @dataclass
 class TrainConfig:
     """The training loop's knobs. Defaults are the ones the reported runs used, except for the
-    budget (steps, minutes) and threads, which ``benchmarks/configs/*.toml`` set per run."""
+    budget (steps, minutes) and threads, which ``benchmarks/configs/*.toml`` set per run.
 
-    # dmmgan: all five losses; mmgan: no similarity loss; hip-only: the hip module without
-    # the predicted-pose encoder (the paper's ablations).
+    The loss weights below are DMMGAN's; DLow and STPOTR keep theirs in their ``[model]``
+    config, and use the budget, batch, learning rate, clipping and schedule from here."""
+
+    # dmmgan, dlow or stpotr (see dmmgan.methods).
+    method: str = "dmmgan"
+    # DMMGAN only. dmmgan: all five losses; mmgan: no similarity loss; hip-only: the hip module
+    # without the predicted-pose encoder (the paper's ablations).
     variant: str = "dmmgan"
     seed: int = 0
     # The budget: whichever of steps and minutes runs out first (minutes=0: no time limit).
@@ -81,8 +90,13 @@ class TrainConfig:
     num_threads: int = 0  # 0: torch's default
 
     def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ConfigError(f"unknown method {self.method!r}; valid: {', '.join(METHODS)}")
         if self.variant not in VARIANTS:
             raise ConfigError(f"unknown variant {self.variant!r}; valid: {', '.join(VARIANTS)}")
+        if self.method != "dmmgan" and self.variant != "dmmgan":
+            raise ConfigError(f"variant {self.variant!r} is a DMMGAN ablation; method "
+                              f"{self.method!r} has no variants")
         if self.similarity_variant not in SIMILARITY_VARIANTS:
             raise ConfigError(f"unknown similarity_variant {self.similarity_variant!r}; valid: "
                               f"{', '.join(SIMILARITY_VARIANTS)}")
@@ -103,7 +117,7 @@ class TrainConfig:
 
 @dataclass
 class RunConfig:
-    model: ModelConfig = field(default_factory=ModelConfig)
+    model: MethodConfig = field(default_factory=ModelConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     split: SplitConfig = field(default_factory=SplitConfig)
 
@@ -117,8 +131,8 @@ class RunConfig:
         if derived:
             raise ConfigError(f"model.{sorted(derived)[0]} is set by the protocol, skeleton or variant; "
                               "remove it from the config")
-        return cls(model=_build(ModelConfig, model, "model"),
-                   train=_build(TrainConfig, data.get("train", {}), "train"),
+        train = _build(TrainConfig, data.get("train", {}), "train")
+        return cls(model=_build(METHODS[train.method], model, "model"), train=train,
                    split=_build(SplitConfig, data.get("split", {}), "split"))
 
     @classmethod
@@ -130,18 +144,31 @@ class RunConfig:
 
     @classmethod
     def from_file(cls, path: str | Path) -> "RunConfig":
-        try:
-            data = tomllib.loads(Path(path).read_text())
-        except tomllib.TOMLDecodeError as error:
-            raise ConfigError(f"config {str(path)!r} is not valid TOML: {error}") from error
-        return cls.from_dict(data)
+        return cls.load(path)
+
+    @classmethod
+    def load(cls, path: str | Path | None, **train: Any) -> "RunConfig":
+        """The config of TOML file ``path`` (``None``: the defaults), with the ``[train]``
+        values given as keywords (e.g. ``method``, ``variant``, ``seed``) put in before the
+        ``[model]`` table is read; ``None`` keywords are ignored."""
+        data: dict[str, Any] = {}
+        if path is not None:
+            try:
+                data = tomllib.loads(Path(path).read_text())
+            except tomllib.TOMLDecodeError as error:
+                raise ConfigError(f"config {str(path)!r} is not valid TOML: {error}") from error
+        overrides = {key: value for key, value in train.items() if value is not None}
+        return cls.from_dict({**data, "train": {**data.get("train", {}), **overrides}})
 
     def resolved(self, protocol: Protocol, skeleton: Skeleton) -> "RunConfig":
-        """The config with the protocol's and skeleton's sizes and the variant applied."""
-        model = dataclasses.replace(
-            self.model, num_joints=skeleton.num_joints, observed_frames=protocol.observed_frames,
-            predicted_frames=protocol.predicted_frames, num_samples=protocol.num_samples,
-            use_pose_for_hip=self.train.variant != "hip-only")
+        """The config with the protocol's and skeleton's sizes and the variant applied (a
+        deterministic method has no ``num_samples`` field and keeps its one sample)."""
+        derived = dict(num_joints=skeleton.num_joints, observed_frames=protocol.observed_frames,
+                       predicted_frames=protocol.predicted_frames, num_samples=protocol.num_samples,
+                       use_pose_for_hip=self.train.variant != "hip-only")
+        names = {f.name for f in dataclasses.fields(self.model)}
+        model = dataclasses.replace(self.model, **{key: value for key, value in derived.items()
+                                                   if key in names})
         return dataclasses.replace(self, model=model)
 
     def to_dict(self) -> dict[str, Any]:

@@ -25,6 +25,9 @@ from dmmgan.representation import pose_vectors, split_motion
 from dmmgan.windows import WindowSet
 
 MAIN_METRICS = ("apd", "ade", "fde", "mmade", "mmfde", "ade_hip", "fde_hip", "mmade_hip", "mmfde_hip")
+# Metrics of diverse prediction, not applicable to a deterministic method (N = 1), as in the
+# DMMGAN paper's tables: APD is 0 and the multimodal errors measure one guess against many.
+DIVERSE_METRICS = ("apd", "mmade", "mmfde", "mmade_hip", "mmfde_hip")
 
 
 def window_metrics(pred_pose: np.ndarray, true_pose: np.ndarray, pred_hip: np.ndarray,
@@ -157,7 +160,11 @@ def _checked(predicted: np.ndarray, batch_size: int, protocol: Protocol, num_joi
 
 def summarize(values: dict[str, np.ndarray], *, actions: list[str], protocol: Protocol,
               num_samples: int | None) -> dict[str, Any]:
-    """Per-window values ``{name: (W,)}`` -> the report: overall and per-action means."""
+    """Per-window values ``{name: (W,)}`` -> the report: overall and per-action means. With
+    ``num_samples == 1`` the :data:`DIVERSE_METRICS` are left out and listed as
+    ``not_applicable``."""
+    not_applicable = [name for name in DIVERSE_METRICS if name in values] if num_samples == 1 else []
+    values = {name: value for name, value in values.items() if name not in not_applicable}
     ordered = [name for name in MAIN_METRICS if name in values]
     ordered += [name for name in values if name not in MAIN_METRICS]
     actions_array = np.array(actions)
@@ -170,16 +177,23 @@ def summarize(values: dict[str, np.ndarray], *, actions: list[str], protocol: Pr
         "protocol": protocol.name,
         "num_windows": len(actions),
         "num_samples": num_samples,
+        "not_applicable": not_applicable,
         "metrics": {name: float(values[name].mean()) for name in ordered},
         "per_action": per_action,
     }
 
 
 def format_table(results: dict[str, dict[str, Any]]) -> str:
-    """A readable table: one row per method, the main metrics as columns."""
+    """A readable table: one row per method, the main metrics as columns ("n/a": not
+    applicable to a deterministic method, "-": not computed)."""
+    def cell(report: dict[str, Any], name: str) -> str:
+        if name in report["metrics"]:
+            return f"{report['metrics'][name]:.3f}"
+        return "n/a" if name in report.get("not_applicable", ()) else "-"
+
     names = ["method", *MAIN_METRICS]
-    rows = [[method, *(f"{report['metrics'][name]:.3f}" if name in report["metrics"] else "-"
-                       for name in MAIN_METRICS)] for method, report in results.items()]
+    rows = [[method, *(cell(report, name) for name in MAIN_METRICS)]
+            for method, report in results.items()]
     widths = [max(len(str(cell)) for cell in column) for column in zip(names, *rows)]
     line = lambda cells: "  ".join(str(cell).rjust(width) for cell, width in zip(cells, widths))
     return "\n".join([line(names), line("-" * width for width in widths), *map(line, rows)])

@@ -158,3 +158,49 @@ def gradient_penalty(
 def generator_adversarial_loss(fake_scores: Tensor) -> Tensor:
     """Generator's WGAN loss ``-E[f(fake)]``. fake_scores ``(B,)`` -> scalar."""
     return -fake_scores.mean()
+
+
+# Adapted DLow (Yuan & Kitani, 2020).
+
+
+def gaussian_kl(mean: Tensor, log_variance: Tensor) -> Tensor:
+    """``KL(N(mean, diag(exp(log_variance))) || N(0, I))`` summed over the last axis.
+
+    ``KL = 0.5 sum_d (mu_d^2 + sigma_d^2 - 1 - log sigma_d^2)``: the CVAE's posterior against
+    its prior, and each of DLow's K latent distributions against the prior.
+
+    mean, log_variance ``(..., Z)`` -> ``(...)`` (not reduced over the batch).
+    """
+    return 0.5 * (mean.pow(2) + log_variance.exp() - 1.0 - log_variance).sum(dim=-1)
+
+
+def sequence_sse(pred: Tensor, target: Tensor) -> Tensor:
+    """Sum of squared errors of whole sequences: pred ``(B, ..., T, D)``, target ``(B, T, D)``
+    broadcast over the middle axes -> ``(B, ...)``; the reconstruction term of the CVAE and DLow."""
+    shape = (target.shape[0],) + (1,) * (pred.dim() - target.dim()) + target.shape[1:]
+    return (pred - target.reshape(shape)).pow(2).sum(dim=(-2, -1))
+
+
+def diversity_energy(samples: Tensor, *, scale: float) -> Tensor:
+    """DLow's energy-based diversity prior: ``mean_{i < j} exp(-||y_i - y_j||_2 / scale)``.
+
+    ``y_i`` is sample ``i``'s whole sequence, flattened. The energy is 1 when samples coincide
+    and falls towards 0 as they spread out; minimising it pushes the closest pairs apart most.
+
+    samples ``(B, K, T, D)`` with ``K >= 2`` -> scalar (mean over the batch).
+    """
+    batch, count = samples.shape[:2]
+    if count < 2:
+        raise ValueError(f"diversity_energy needs at least 2 samples, got {count}")
+    if scale <= 0:
+        raise ValueError(f"diversity_energy needs scale > 0, got {scale}")
+    flat = samples.reshape(batch, count, -1)
+    # Squared distances from the Gram matrix (memory O(B K^2), not O(B K^2 T D)), centred on
+    # the mean sample to keep the rounding small; clamped before the square root, whose
+    # gradient is infinite at 0 (coinciding samples).
+    flat = flat - flat.mean(dim=1, keepdim=True)
+    squared_norm = flat.pow(2).sum(-1)  # (B, K)
+    squared = squared_norm[:, :, None] + squared_norm[:, None, :] - 2 * flat @ flat.transpose(1, 2)
+    rows, cols = torch.triu_indices(count, count, offset=1, device=samples.device)
+    distance = squared[:, rows, cols].clamp_min(1e-8).sqrt()  # (B, K (K - 1) / 2)
+    return torch.exp(-distance / scale).mean()

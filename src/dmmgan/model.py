@@ -105,7 +105,7 @@ class ModelConfig:
         return self.pose_dim + 3
 
 
-def _check_shape(name: str, tensor: Tensor, expected: tuple[int | None, ...]) -> None:
+def check_shape(name: str, tensor: Tensor, expected: tuple[int | None, ...]) -> None:
     """Raise a ValueError unless ``tensor`` has ``expected`` shape (``None`` matches any size)."""
     if tensor.dim() != len(expected) or any(
         want is not None and got != want for got, want in zip(tensor.shape, expected)
@@ -389,9 +389,9 @@ class DMMGAN(nn.Module):
         (not detached).
         """
         cfg = self.config
-        _check_shape("observed_hip", observed_hip, (None, cfg.observed_frames, 3))
+        check_shape("observed_hip", observed_hip, (None, cfg.observed_frames, 3))
         expected = (observed_hip.shape[0], None, cfg.predicted_frames, cfg.pose_dim)
-        _check_shape("future_pose", future_pose, expected)
+        check_shape("future_pose", future_pose, expected)
         return self.hip_module(observed_hip, future_pose)
 
     def rollout_teacher_forced(
@@ -408,17 +408,17 @@ class DMMGAN(nn.Module):
         teacher_pose ``(B, T_pred, P)``, sample_index ``(B,)`` -> ``(B, T_pred, P)``."""
         cfg = self.config
         batch = observed_pose.shape[0]
-        _check_shape("observed_pose", observed_pose, (None, cfg.observed_frames, cfg.pose_dim))
-        _check_shape("teacher_pose", teacher_pose, (batch, cfg.predicted_frames, cfg.pose_dim))
-        _check_shape("sample_index", sample_index, (batch,))
+        check_shape("observed_pose", observed_pose, (None, cfg.observed_frames, cfg.pose_dim))
+        check_shape("teacher_pose", teacher_pose, (batch, cfg.predicted_frames, cfg.pose_dim))
+        check_shape("sample_index", sample_index, (batch,))
         return self.pose_module.rollout_teacher_forced(
             observed_pose, teacher_pose, sample_index, ratio=ratio, generator=generator
         )
 
     def _check_observed(self, observed_pose: Tensor, observed_hip: Tensor) -> None:
         cfg = self.config
-        _check_shape("observed_pose", observed_pose, (None, cfg.observed_frames, cfg.pose_dim))
-        _check_shape("observed_hip", observed_hip, (observed_pose.shape[0], cfg.observed_frames, 3))
+        check_shape("observed_pose", observed_pose, (None, cfg.observed_frames, cfg.pose_dim))
+        check_shape("observed_hip", observed_hip, (observed_pose.shape[0], cfg.observed_frames, 3))
 
 
 class Critic(nn.Module):
@@ -451,8 +451,8 @@ class Critic(nn.Module):
     def forward(self, observed: Tensor, future: Tensor) -> Tensor:
         """observed ``(B, T_obs, P + 3)``, future ``(B, T_pred, P + 3)`` -> scores ``(B,)``."""
         cfg = self.config
-        _check_shape("observed", observed, (None, cfg.observed_frames, cfg.motion_dim))
-        _check_shape("future", future, (observed.shape[0], cfg.predicted_frames, cfg.motion_dim))
+        check_shape("observed", observed, (None, cfg.observed_frames, cfg.motion_dim))
+        check_shape("future", future, (observed.shape[0], cfg.predicted_frames, cfg.motion_dim))
         motion = torch.cat([observed, future], dim=1)  # (B, T_obs + T_pred, P + 3)
         # The gradient penalty differentiates the critic twice; the fused attention kernels
         # have no double backward, the math one has.

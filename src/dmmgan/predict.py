@@ -23,7 +23,7 @@ from dmmgan.checkpoint import CheckpointError, load_checkpoint, load_state
 from dmmgan.config import ConfigError, RunConfig
 from dmmgan.data import validate_joints
 from dmmgan.missing import MissingJointsWarning, fill_missing_joints
-from dmmgan.model import DMMGAN
+from dmmgan.methods import build_model
 from dmmgan.protocols import Protocol
 from dmmgan.representation import Normalizer
 from dmmgan.skeleton import Skeleton
@@ -66,13 +66,14 @@ def decode_future(pose: torch.Tensor, hip: torch.Tensor, origin: torch.Tensor,
 
 
 class Predictor:
-    """A trained DMMGAN with its normalisation, protocol and skeleton.
+    """A trained model (any method of :mod:`dmmgan.methods`) with its normalisation, protocol
+    and skeleton.
 
     ``stats`` holds the normalisation statistics as tensors on ``device``. The model is used in
     whatever mode it is in; :meth:`from_checkpoint` puts it in eval mode.
     """
 
-    def __init__(self, *, model: DMMGAN, normalizer: Normalizer, protocol: Protocol,
+    def __init__(self, *, model: torch.nn.Module, normalizer: Normalizer, protocol: Protocol,
                  skeleton: Skeleton, device: str | torch.device = "cpu") -> None:
         self.device = torch.device(device)
         self.model = model.to(self.device)
@@ -93,7 +94,7 @@ class Predictor:
                 {name: value.numpy() for name, value in content["normalizer"].items()})
         except (ConfigError, KeyError, TypeError, ValueError) as error:
             raise CheckpointError(f"checkpoint {str(path)!r} has an unusable description: {error}") from error
-        model = DMMGAN(config.resolved(protocol, skeleton).model)
+        model = build_model(config.resolved(protocol, skeleton).model)
         load_state(model, content["model"], what="model", path=path)
         model.eval()
         return cls(model=model, normalizer=normalizer, protocol=protocol, skeleton=skeleton,
@@ -119,8 +120,10 @@ class Predictor:
         """``history (T_obs, J, 3)`` or ``(B, T_obs, J, 3)``, global, metres, at ``protocol.fps``.
 
         ``num_samples`` keeps the first ``num_samples`` of the model's N futures (all by
-        default). DMMGAN has no random input (its N priors are learned), so it takes no random
-        generator: the same history always gives the same futures.
+        default). DMMGAN has no random input (its N priors are learned), and neither has the
+        deterministic STPOTR-style model: the same history always gives the same futures.
+        DLow draws its one Gaussian per history from torch's global generator: call
+        ``torch.manual_seed`` first for repeatable futures.
 
         Only the last ``T_obs`` frames are used; fewer is an error. A few missing (NaN) joints
         are filled from the neighbouring frames with a warning (see :mod:`dmmgan.missing`).

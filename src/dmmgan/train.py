@@ -1,9 +1,16 @@
-"""Training: a small, explicit loop with a critic step and a generator step.
+"""Training: one small, explicit loop for every method, with one step function per method.
 
-Each step draws a batch of training windows, runs the generator once, updates the WGAN-GP
-critic on the detached samples, then updates the generator with the five losses of the
-paper's "Model Training" section (best-of-N, teacher forcing, similarity, bone length and
-adversarial) plus the hip trajectory's best-of-N error. A run folder holds:
+Each step draws a batch of training windows and updates the method's networks:
+
+- DMMGAN (:func:`dmmgan_step`): the generator runs once, the WGAN-GP critic is updated on the
+  detached samples, then the generator with the five losses of the paper's "Model Training"
+  section (best-of-N, teacher forcing, similarity, bone length and adversarial) plus the hip
+  trajectory's best-of-N error;
+- Adapted DLow (:func:`dlow_step`): the CVAE for the first ``vae_fraction`` of the budget,
+  then the sampler with the CVAE frozen (validation and ``best.pt`` start with the sampler);
+- STPOTR-style (:func:`stpotr_step`): the MSE of its one future.
+
+A run folder holds:
 
 - ``config.toml``: the resolved config;
 - ``metrics.jsonl``: one JSON object per logged step and per validation;
@@ -24,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from tqdm.auto import tqdm
 
 from dmmgan import losses
@@ -31,7 +39,8 @@ from dmmgan.checkpoint import CheckpointError, load_checkpoint, load_state, save
 from dmmgan.config import RunConfig
 from dmmgan.data import MotionArchive
 from dmmgan.evaluate import evaluate
-from dmmgan.model import DMMGAN, Critic
+from dmmgan.methods import build_model
+from dmmgan.model import Critic
 from dmmgan.predict import Predictor
 from dmmgan.protocols import Protocol
 from dmmgan.representation import Normalizer
@@ -59,16 +68,15 @@ class Trainer:
     protocol: Protocol
     archive: MotionArchive
     normalizer: Normalizer
-    model: DMMGAN
-    critic: Critic
-    generator_optimizer: torch.optim.Optimizer
-    critic_optimizer: torch.optim.Optimizer
+    model: torch.nn.Module
+    critic: Critic | None  # DMMGAN's only
+    optimizers: dict[str, torch.optim.Optimizer]
     sampler: torch.Generator
     state: TrainState
 
     def payload(self, *, with_training_state: bool) -> dict:
         content = {
-            "kind": "dmmgan",
+            "kind": self.config.train.method,
             "config": self.config.to_dict(),
             "protocol": self.protocol.to_dict(),
             "skeleton": self.archive.skeleton.to_dict(),
@@ -77,15 +85,34 @@ class Trainer:
             "state": self.state.to_dict(),
         }
         if with_training_state:
-            content["critic"] = self.critic.state_dict()
-            content["optimizers"] = {"generator": self.generator_optimizer.state_dict(),
-                                     "critic": self.critic_optimizer.state_dict()}
+            if self.critic is not None:
+                content["critic"] = self.critic.state_dict()
+            content["optimizers"] = {name: optimizer.state_dict()
+                                     for name, optimizer in self.optimizers.items()}
             content["rng"] = {"torch": torch.get_rng_state(), "sampler": self.sampler.get_state()}
         return content
 
     def __post_init__(self) -> None:
         self.predictor = Predictor(model=self.model, normalizer=self.normalizer,
                                    protocol=self.protocol, skeleton=self.archive.skeleton)
+
+
+def _networks(config: RunConfig) -> tuple[torch.nn.Module, Critic | None,
+                                           dict[str, torch.optim.Optimizer]]:
+    """A resolved config's model, critic (DMMGAN only) and optimizers, freshly initialised."""
+    train, model = config.train, build_model(config.model)
+    if train.method == "dmmgan":
+        critic = Critic(config.model)
+        # Adam with beta1 = 0.5, as usual for WGAN-GP.
+        return model, critic, {
+            "generator": torch.optim.Adam(model.parameters(), lr=train.learning_rate, betas=(0.5, 0.99)),
+            "critic": torch.optim.Adam(critic.parameters(), lr=train.critic_learning_rate,
+                                       betas=(0.5, 0.99))}
+    if train.method == "dlow":
+        return model, None, {"vae": torch.optim.Adam(model.vae.parameters(), lr=train.learning_rate),
+                             "sampler": torch.optim.Adam(model.sampler.parameters(),
+                                                         lr=train.learning_rate)}
+    return model, None, {"model": torch.optim.Adam(model.parameters(), lr=train.learning_rate)}
 
 
 def build_trainer(config: RunConfig, protocol: Protocol, archive: MotionArchive,
@@ -95,17 +122,10 @@ def build_trainer(config: RunConfig, protocol: Protocol, archive: MotionArchive,
     sampler = torch.Generator().manual_seed(config.train.seed)
     subset = torch.randperm(len(train_windows), generator=sampler)[:NORMALIZER_WINDOWS].numpy()
     normalizer = Normalizer.fit(train_windows.gather(np.sort(subset)), protocol.observed_frames - 1)
-    model, critic = DMMGAN(config.model), Critic(config.model)
-    train = config.train
-    return Trainer(
-        config=config, protocol=protocol, archive=archive, normalizer=normalizer,
-        model=model, critic=critic,
-        generator_optimizer=torch.optim.Adam(model.parameters(), lr=train.learning_rate,
-                                             betas=(0.5, 0.99)),
-        critic_optimizer=torch.optim.Adam(critic.parameters(), lr=train.critic_learning_rate,
-                                          betas=(0.5, 0.99)),
-        sampler=sampler, state=TrainState(),
-    )
+    model, critic, optimizers = _networks(config)
+    return Trainer(config=config, protocol=protocol, archive=archive, normalizer=normalizer,
+                   model=model, critic=critic, optimizers=optimizers, sampler=sampler,
+                   state=TrainState())
 
 
 def restore_trainer(path: Path, archive: MotionArchive) -> Trainer:
@@ -119,19 +139,21 @@ def restore_trainer(path: Path, archive: MotionArchive) -> Trainer:
         raise CheckpointError(f"{str(path)!r} was trained on skeleton {content['skeleton']['name']!r}, "
                               f"not {archive.skeleton.name!r}")
     config = config.resolved(protocol, archive.skeleton)
-    model, critic = DMMGAN(config.model), Critic(config.model)
+    model, critic, optimizers = _networks(config)
     load_state(model, content["model"], what="model", path=path)
-    load_state(critic, content["critic"], what="critic", path=path)
+    if critic is not None:
+        load_state(critic, content["critic"], what="critic", path=path)
+    if set(content["optimizers"]) != set(optimizers):
+        raise CheckpointError(f"{str(path)!r} holds optimizers {sorted(content['optimizers'])}, "
+                              f"but method {config.train.method!r} has {sorted(optimizers)}")
+    for name, optimizer in optimizers.items():
+        optimizer.load_state_dict(content["optimizers"][name])
     trainer = Trainer(
         config=config, protocol=protocol, archive=archive,
         normalizer=Normalizer.from_arrays({k: v.numpy() for k, v in content["normalizer"].items()}),
-        model=model, critic=critic,
-        generator_optimizer=torch.optim.Adam(model.parameters()),
-        critic_optimizer=torch.optim.Adam(critic.parameters()),
+        model=model, critic=critic, optimizers=optimizers,
         sampler=torch.Generator(), state=TrainState(**content["state"]),
     )
-    trainer.generator_optimizer.load_state_dict(content["optimizers"]["generator"])
-    trainer.critic_optimizer.load_state_dict(content["optimizers"]["critic"])
     torch.set_rng_state(content["rng"]["torch"])
     trainer.sampler.set_state(content["rng"]["sampler"])
     return trainer
@@ -156,7 +178,22 @@ def make_batch(trainer: Trainer, windows: WindowSet) -> dict[str, torch.Tensor]:
             "future_joints": future - future[:, :, :1]}
 
 
-def training_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+def _update(trainer: Trainer, name: str, terms: dict[str, torch.Tensor], weights: dict[str, float],
+            fraction: float) -> dict[str, float]:
+    """Backpropagate ``sum(weights * terms)`` and step optimizer ``name`` at the learning rate
+    decayed linearly to 10% at ``fraction = 1`` of its budget. Returns the losses."""
+    cfg, optimizer = trainer.config.train, trainer.optimizers[name]
+    total = sum(weights[key] * value for key, value in terms.items())
+    total.backward()
+    parameters = [p for group in optimizer.param_groups for p in group["params"]]
+    torch.nn.utils.clip_grad_norm_(parameters, cfg.gradient_clip)
+    for group in optimizer.param_groups:
+        group["lr"] = cfg.learning_rate * (1.0 - 0.9 * fraction)
+    optimizer.step()
+    return {"loss": total.item(), **{key: value.item() for key, value in terms.items()}}
+
+
+def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, float]:
     """One critic update and one generator update. Returns the losses."""
     cfg, model, critic = trainer.config.train, trainer.model, trainer.critic
     stats = trainer.predictor.stats
@@ -183,15 +220,15 @@ def training_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str,
     real_k = real.repeat_interleave(cfg.critic_samples, 0)
 
     # Critic step (WGAN-GP).
-    trainer.critic_optimizer.zero_grad(set_to_none=True)
+    trainer.optimizers["critic"].zero_grad(set_to_none=True)
     critic_loss = losses.critic_loss(critic(observed_k, real_k), critic(observed_k, fake.detach()))
     penalty = losses.gradient_penalty(lambda x: critic(observed_k, x), real_k, fake,
                                       generator=trainer.sampler)
     (critic_loss + cfg.gradient_penalty_weight * penalty).backward()
-    trainer.critic_optimizer.step()
+    trainer.optimizers["critic"].step()
 
     # Generator step.
-    trainer.generator_optimizer.zero_grad(set_to_none=True)
+    trainer.optimizers["generator"].zero_grad(set_to_none=True)
     terms = {
         "best": losses.best_of_n_loss(pose, batch["future_pose"], best),
         # The hip of the best sample, and the hip given the true future pose.
@@ -213,15 +250,63 @@ def training_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str,
         terms["similarity"] = losses.similarity_loss(metres, epsilon=epsilon,
                                                      variant=cfg.similarity_variant)
         weights["similarity"] = cfg.similarity_weight
-    total = sum(weights[name] * value for name, value in terms.items())
-    total.backward()
-    torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.gradient_clip)
-    fraction = trainer.state.step / cfg.steps
-    for group in trainer.generator_optimizer.param_groups:
-        group["lr"] = cfg.learning_rate * (1.0 - 0.9 * fraction)
-    trainer.generator_optimizer.step()
-    return {"loss": total.item(), "critic": critic_loss.item(), "penalty": penalty.item(),
-            **{name: value.item() for name, value in terms.items()}}
+    values = _update(trainer, "generator", terms, weights, trainer.state.step / cfg.steps)
+    return {**values, "critic": critic_loss.item(), "penalty": penalty.item()}
+
+
+def vae_steps(trainer: Trainer) -> int:
+    """DLow: the number of steps of stage 1 (the CVAE) in the current budget."""
+    return round(trainer.config.model.vae_fraction * trainer.config.train.steps)
+
+
+def dlow_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+    """Stage 1: one CVAE update; stage 2: one sampler update, the CVAE frozen. Returns the losses."""
+    model, cfg, step = trainer.model, trainer.config.model, trainer.state.step
+    observed = model.frames(batch["observed_pose"], batch["observed_hip"])  # (B, T_obs, F)
+    future = model.frames(batch["future_pose"], batch["future_hip"])  # (B, T_pred, F)
+    stage_1, boundary = step < vae_steps(trainer), vae_steps(trainer)
+    model.vae.requires_grad_(stage_1)
+    optimizer = "vae" if stage_1 else "sampler"
+    trainer.optimizers[optimizer].zero_grad(set_to_none=True)
+    history = model.vae.encode_history(observed)  # h_x: (B, H)
+    noise = torch.randn(len(history), cfg.latent_dim, generator=trainer.sampler)
+    if stage_1:
+        mean, log_variance = model.vae.encode_posterior(history, future)  # (B, Z)
+        z = mean + (0.5 * log_variance).exp() * noise
+        reconstruction = model.vae.decode(history, z, observed[:, -1])  # (B, T_pred, F)
+        terms = {"reconstruction": losses.sequence_sse(reconstruction, future).mean(),
+                 "kl": losses.gaussian_kl(mean, log_variance).mean()}
+        return _update(trainer, optimizer, terms, {"reconstruction": 1.0, "kl": cfg.kl_weight},
+                       step / boundary)
+    codes, mean, log_variance = model.latent_codes(history, noise)  # (B, K, Z)
+    samples = model.decode_samples(history, codes, observed[:, -1])  # (B, K, T_pred, F)
+    # The energy's scale is per feature: the distance of two sequences over sqrt(T_pred F).
+    scale = cfg.diversity_scale * math.sqrt(future[0].numel())
+    terms = {"reconstruction": losses.sequence_sse(samples, future).min(dim=1).values.mean(),
+             "diversity": losses.diversity_energy(samples, scale=scale),
+             "kl": losses.gaussian_kl(mean, log_variance).mean()}
+    weights = {"reconstruction": 1.0, "diversity": cfg.diversity_weight, "kl": cfg.sampler_kl_weight}
+    return _update(trainer, optimizer, terms, weights,
+                   (step - boundary) / max(trainer.config.train.steps - boundary, 1))
+
+
+def stpotr_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+    """One update of the STPOTR-style predictor on the MSE of its one future. Returns the losses."""
+    trainer.optimizers["model"].zero_grad(set_to_none=True)
+    pose, hip = trainer.model(batch["observed_pose"], batch["observed_hip"])  # (B, 1, T, P), (B, 1, T, 3)
+    terms = {"pose": F.mse_loss(pose[:, 0], batch["future_pose"]),
+             "hip": F.mse_loss(hip[:, 0], batch["future_hip"])}
+    return _update(trainer, "model", terms, {"pose": 1.0, "hip": trainer.config.model.hip_weight},
+                   trainer.state.step / trainer.config.train.steps)
+
+
+STEPS = {"dmmgan": dmmgan_step, "dlow": dlow_step, "stpotr": stpotr_step}
+
+
+def first_scored_step(trainer: Trainer) -> int:
+    """Validation and ``best.pt`` consider the steps after this one: DLow's CVAE stage has no
+    trained sampler yet, so its futures say nothing about the final model."""
+    return vae_steps(trainer) if trainer.config.train.method == "dlow" else 0
 
 
 def validate(trainer: Trainer, windows: WindowSet) -> dict[str, float]:
@@ -273,14 +358,17 @@ def train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoco
     _truncate_log(log_path, trainer.state.step)
 
     trainer.model.train()
-    trainer.critic.train()
+    if trainer.critic is not None:
+        trainer.critic.train()
+    step_fn = STEPS[cfg.method]
     started = time.monotonic() - trainer.state.elapsed
     with open(log_path, "a") as log, tqdm(total=cfg.steps, initial=trainer.state.step,
-                                           desc=f"train {cfg.variant}", disable=not progress) as bar:
+                                           desc=f"train {cfg.variant if cfg.method == 'dmmgan' else cfg.method}",
+                                           disable=not progress) as bar:
         while trainer.state.step < cfg.steps:
             if cfg.minutes and trainer.state.elapsed >= 60 * cfg.minutes:
                 break
-            values = training_step(trainer, make_batch(trainer, train_windows))
+            values = step_fn(trainer, make_batch(trainer, train_windows))
             trainer.state.step += 1
             trainer.state.elapsed = time.monotonic() - started
             step = trainer.state.step
@@ -288,9 +376,9 @@ def train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoco
                 log.write(json.dumps({"step": step, "elapsed": round(trainer.state.elapsed, 2),
                                       **{k: round(v, 5) for k, v in values.items()}}) + "\n")
                 log.flush()
-                bar.set_postfix({k: f"{values[k]:.3f}" for k in ("best", "hip", "critic")})
+                bar.set_postfix({k: f"{v:.3f}" for k, v in list(values.items())[1:4]})
             finished = step >= cfg.steps or (cfg.minutes and trainer.state.elapsed >= 60 * cfg.minutes)
-            if step % cfg.validate_every == 0 or finished:
+            if (step % cfg.validate_every == 0 or finished) and step > first_scored_step(trainer):
                 metrics = validate(trainer, val_windows)
                 score = validation_score(metrics)
                 log.write(json.dumps({"step": step, "elapsed": round(trainer.state.elapsed, 2),
