@@ -6,7 +6,7 @@ resume across DLow's stage boundary, and the "not applicable" metrics of a deter
 
 from __future__ import annotations
 
-import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -211,3 +211,27 @@ def test_train_command_takes_the_method(tmp_path, capsys) -> None:
     with pytest.raises(SystemExit):
         main(["train", "--method", "dlow", "--variant", "mmgan", "--out", str(tmp_path / "other")])
     assert "no variants" in capsys.readouterr().err
+
+
+@pytest.mark.filterwarnings("ignore:`torch.jit.load` is deprecated:DeprecationWarning")
+@pytest.mark.parametrize("method", ["dlow", "stpotr"])
+def test_torchscript_export(method: str, tmp_path, synthetic_archive) -> None:
+    from dmmgan.export import export
+
+    best = train(_tiny_run_config(method, steps=2), archive=synthetic_archive,
+                 protocol=get_protocol("dmmgan"), out=tmp_path / "run", progress=False)
+    predictor = Predictor.from_checkpoint(best)
+    extra = {"dmmgan.json": ""}
+    loaded = torch.jit.load(str(export(predictor, tmp_path / "model.pt", "torchscript")),
+                            _extra_files=extra)
+    samples = predictor.num_samples
+    assert samples == (10 if method == "dlow" else 1)
+    assert json.loads(extra["dmmgan.json"])["output"]["shape"] == ["B", samples, 20, 17, 3]
+    history = torch.from_numpy(synthetic_archive.sequences["S9/Walking 1"][None, :25:5].copy())
+    with torch.inference_mode():
+        first, second = loaded(history).numpy(), loaded(history).numpy()
+    assert first.shape == (1, samples, 20, 17, 3)
+    if method == "stpotr":
+        np.testing.assert_allclose(first, predictor.predict_numpy(history.numpy()), atol=1e-4, rtol=0)
+    else:  # a new Gaussian for every call
+        assert np.abs(first - second).max() > 0

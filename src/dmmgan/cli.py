@@ -44,8 +44,11 @@ def _evaluate(args: argparse.Namespace) -> None:
         raise SystemExit("dmmgan evaluate: give exactly one of --method and --checkpoint")
     archive = load_archive(args.data)
     if args.checkpoint is not None:
+        import torch
+
         from dmmgan.predict import Predictor
 
+        torch.manual_seed(args.seed)  # a stochastic method (DLow) draws from the global generator
         predictor = Predictor.from_checkpoint(args.checkpoint)
         protocol = predictor.protocol
         if args.protocol is not None and args.protocol != protocol.name:
@@ -140,7 +143,7 @@ def _export(args: argparse.Namespace) -> None:
     path = export(predictor, args.out, args.format)
     protocol, joints = predictor.protocol, predictor.skeleton.num_joints
     print(f"wrote {path} ({args.format}): history (B, {protocol.observed_frames}, {joints}, 3) -> "
-          f"joints (B, {protocol.num_samples}, {protocol.predicted_frames}, {joints}, 3), "
+          f"joints (B, {predictor.num_samples}, {protocol.predicted_frames}, {joints}, 3), "
           f"metres, at {protocol.fps:g} FPS")
 
 
@@ -202,6 +205,8 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--json", help="write the report to this JSON file")
     evaluate.add_argument("--save-predictions", help="write all predictions to this .npz")
     evaluate.add_argument("--batch-size", type=int, default=64)
+    evaluate.add_argument("--seed", type=int, default=0,
+                          help="seeds the random draws of a stochastic method (DLow)")
     evaluate.set_defaults(run=_evaluate)
 
     train = commands.add_parser("train", help="train DMMGAN (or an ablation), or a baseline")

@@ -67,7 +67,7 @@ def describe(predictor: Predictor) -> dict[str, Any]:
         "input": {"name": "history", "shape": ["B", protocol.observed_frames, joints, 3],
                   "meaning": "global joint positions, metres, z up, at fps"},
         "output": {"name": "joints",
-                   "shape": ["B", protocol.num_samples, protocol.predicted_frames, joints, 3],
+                   "shape": ["B", predictor.num_samples, protocol.predicted_frames, joints, 3],
                    "meaning": "global joint positions of N futures, frame k at (k + 1) / fps "
                               "seconds after the last observed frame"},
     }

@@ -100,6 +100,11 @@ class Predictor:
         return cls(model=model, normalizer=normalizer, protocol=protocol, skeleton=skeleton,
                    device=device)
 
+    @property
+    def num_samples(self) -> int:
+        """N, the futures per history: the protocol's, or 1 for a deterministic model."""
+        return self.model.config.num_samples
+
     def encode(self, history: torch.Tensor, last_observed: int = -1
                ) -> tuple[torch.Tensor, torch.Tensor]:
         """:func:`encode_history` with this predictor's statistics."""
@@ -132,9 +137,9 @@ class Predictor:
         single = array.ndim == 3
         batch = array[None] if single else array
         needed, num_joints = self.protocol.observed_frames, self.skeleton.num_joints
-        available = self.model.config.num_samples
-        if num_samples is not None and not 1 <= num_samples <= available:
-            raise ValueError(f"num_samples must be in [1, {available}] for this model, got {num_samples}")
+        if num_samples is not None and not 1 <= num_samples <= self.num_samples:
+            raise ValueError(f"num_samples must be in [1, {self.num_samples}] for this model, "
+                             f"got {num_samples}")
         if batch.ndim != 4 or batch.shape[2:] != (num_joints, 3):
             raise ValueError(f"history must have shape (T_obs, {num_joints}, 3) or "
                              f"(B, T_obs, {num_joints}, 3), got {array.shape}")
