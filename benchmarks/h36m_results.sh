@@ -8,11 +8,12 @@ runs=${2:-runs}
 dmmgan=.venv/bin/dmmgan
 configs=benchmarks/configs
 
-train_together() {  # protocol:variant:config:out ...
+train_together() {  # protocol:variant:config:out ... (variant "-": the config's method)
     local pids=()
     for spec in "$@"; do
         IFS=: read -r protocol variant config out <<< "$spec"
-        resume=(--protocol "$protocol" --variant "$variant" --config "$configs/$config.toml")
+        resume=(--protocol "$protocol" --config "$configs/$config.toml")
+        [ "$variant" != - ] && resume+=(--variant "$variant")
         [ -f "$runs/$out/last.pt" ] && resume=(--resume)  # continue a killed run
         $dmmgan train --data "$data" "${resume[@]}" --out "$runs/$out" > "$runs/$out.log" 2>&1 &
         pids+=($!)
@@ -24,11 +25,16 @@ mkdir -p "$runs/results"
 train_together dmmgan:dmmgan:h36m-dmmgan-always:h36m-dmmgan dmmgan:mmgan:h36m-dmmgan:h36m-mmgan
 train_together dmmgan:dmmgan:h36m-dmmgan:h36m-dmmgan-m60 dmmgan:hip-only:h36m-hip-only:h36m-hip-only
 train_together dlow:dmmgan:h36m-dlow:h36m-dlow-dmmgan
+# The paper's baselines (session 2).
+train_together dmmgan:-:h36m-dlow-adapted:h36m-dlow-adapted dmmgan:-:h36m-stpotr:h36m-stpotr
+train_together dmmgan:-:h36m-dlow-pose:h36m-dlow-pose
+train_together dlow:-:h36m-dlow-protocol-dlow:h36m-dlow-protocol-dlow dlow:-:h36m-dlow-protocol-dlow-pose:h36m-dlow-protocol-dlow-pose
 for protocol in dmmgan dlow; do
     for method in zero-velocity constant-velocity; do
         $dmmgan evaluate --method $method --data "$data" --protocol $protocol --json "$runs/results/$protocol-$method.json"
     done
 done
-for name in h36m-dmmgan h36m-dmmgan-m60 h36m-mmgan h36m-hip-only h36m-dlow-dmmgan; do
+for name in h36m-dmmgan h36m-dmmgan-m60 h36m-mmgan h36m-hip-only h36m-dlow-dmmgan \
+        h36m-dlow-adapted h36m-stpotr h36m-dlow-pose h36m-dlow-protocol-dlow h36m-dlow-protocol-dlow-pose; do
     $dmmgan evaluate --checkpoint "$runs/$name/best.pt" --data "$data" --json "$runs/results/$name.json"
 done
