@@ -26,6 +26,18 @@ SKELETON_15 = Skeleton(
 SequencesFn = Callable[..., dict[str, np.ndarray]]
 
 
+@pytest.fixture(scope="module")
+def single_thread():
+    """Tiny models: one thread avoids OpenMP spin-waits on a shared, busy CPU. A module uses
+    it with ``pytestmark = pytest.mark.usefixtures("single_thread")``."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 @pytest.fixture(scope="session")
 def h36m_path() -> Path:
     """The real flat Human3.6M archive named by ``$DMMGAN_H36M``; the test is skipped without it."""

@@ -23,12 +23,7 @@ from dmmgan.train import STEPS, build_trainer, make_batch, train, vae_steps
 from dmmgan.windows import make_windows
 
 
-@pytest.fixture(autouse=True, scope="module")
-def single_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("single_thread")
 
 
 TINY_DLOW = dict(encoder_hidden=16, decoder_hidden=16, latent_dim=4, mlp_hidden=16)

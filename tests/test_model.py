@@ -11,13 +11,7 @@ from dmmgan.losses import best_of_n_loss, best_sample_index, critic_loss, gradie
 from dmmgan.model import DMMGAN, Critic, ModelConfig
 
 
-@pytest.fixture(autouse=True, scope="module")
-def single_thread():
-    """These models are tiny: one thread avoids OpenMP spin-waits on a shared, busy CPU."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("single_thread")
 
 
 @pytest.fixture(autouse=True)

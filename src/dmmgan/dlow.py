@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor, nn
 
-from dmmgan.model import PoseGenerator, check_shape
+from dmmgan.model import PoseGenerator, check_shape, require_positive_ints
 
 
 @dataclass
@@ -58,11 +58,9 @@ class DLowConfig:
     sampler_kl_weight: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("num_joints", "observed_frames", "predicted_frames", "num_samples",
-                     "encoder_hidden", "decoder_hidden", "latent_dim", "mlp_hidden"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or value <= 0:
-                raise ValueError(f"DLowConfig.{name} must be a positive integer, got {value!r}")
+        require_positive_ints(self, ("num_joints", "observed_frames", "predicted_frames",
+                                     "num_samples", "encoder_hidden", "decoder_hidden",
+                                     "latent_dim", "mlp_hidden"))
         if not 0.0 < self.vae_fraction < 1.0:
             raise ValueError(f"DLowConfig.vae_fraction must be in (0, 1), got {self.vae_fraction!r}")
         for name in ("kl_weight", "diversity_weight", "sampler_kl_weight"):

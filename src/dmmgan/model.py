@@ -68,15 +68,11 @@ class ModelConfig:
     critic_dropout: float = 0.0
 
     def __post_init__(self) -> None:
-        positive = (
+        require_positive_ints(self, (
             "num_joints", "observed_frames", "predicted_frames", "num_samples", "d_model",
             "num_heads", "num_layers", "feedforward_dim", "prior_dim", "gru_hidden",
             "hip_d_model", "hip_gru_hidden", "critic_d_model", "critic_layers",
-        )
-        for name in positive:
-            value = getattr(self, name)
-            if not isinstance(value, int) or value <= 0:
-                raise ValueError(f"ModelConfig.{name} must be a positive integer, got {value!r}")
+        ))
         if self.num_joints < 2:
             raise ValueError(
                 "ModelConfig.num_joints must be at least 2 (root + one joint), "
@@ -103,6 +99,16 @@ class ModelConfig:
     def motion_dim(self) -> int:
         """``P + 3``, the features of one full-motion frame (pose, then hip) seen by the critic."""
         return self.pose_dim + 3
+
+
+def require_positive_ints(config: object, names: tuple[str, ...]) -> None:
+    """Raise a ValueError naming the first field of ``config`` in ``names`` that is not a
+    positive integer (the size checks of every method's config)."""
+    for name in names:
+        value = getattr(config, name)
+        if not isinstance(value, int) or value <= 0:
+            raise ValueError(f"{type(config).__name__}.{name} must be a positive integer, "
+                             f"got {value!r}")
 
 
 def check_shape(name: str, tensor: Tensor, expected: tuple[int | None, ...]) -> None:

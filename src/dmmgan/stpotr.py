@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor, nn
 
-from dmmgan.model import SequenceEncoder, check_shape
+from dmmgan.model import SequenceEncoder, check_shape, require_positive_ints
 
 
 @dataclass
@@ -42,11 +42,9 @@ class STPOTRConfig:
     hip_weight: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("num_joints", "observed_frames", "predicted_frames", "d_model", "joint_dim",
-                     "num_heads", "num_layers", "feedforward_dim", "hip_d_model"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or value <= 0:
-                raise ValueError(f"STPOTRConfig.{name} must be a positive integer, got {value!r}")
+        require_positive_ints(self, ("num_joints", "observed_frames", "predicted_frames",
+                                     "d_model", "joint_dim", "num_heads", "num_layers",
+                                     "feedforward_dim", "hip_d_model"))
         for name in ("d_model", "joint_dim", "hip_d_model"):
             if getattr(self, name) % self.num_heads:
                 raise ValueError(f"STPOTRConfig.{name}={getattr(self, name)} must be divisible "
