@@ -25,6 +25,10 @@ mkdir -p "$runs/results"
 train_together dmmgan:dmmgan:h36m-dmmgan-always:h36m-dmmgan dmmgan:mmgan:h36m-dmmgan:h36m-mmgan
 train_together dmmgan:dmmgan:h36m-dmmgan:h36m-dmmgan-m60 dmmgan:hip-only:h36m-hip-only:h36m-hip-only
 train_together dlow:dmmgan:h36m-dlow:h36m-dlow-dmmgan
+# Twice the DMMGAN budget: the 3,000-step run continued to 6,000 steps (session 2).
+[ -d "$runs/h36m-dmmgan-long" ] || cp -r "$runs/h36m-dmmgan" "$runs/h36m-dmmgan-long"
+$dmmgan train --data "$data" --out "$runs/h36m-dmmgan-long" --resume --steps 6000 --minutes 66 \
+    > "$runs/h36m-dmmgan-long.log" 2>&1
 # The paper's baselines (session 2).
 train_together dmmgan:-:h36m-dlow-adapted:h36m-dlow-adapted dmmgan:-:h36m-stpotr:h36m-stpotr
 train_together dmmgan:-:h36m-dlow-pose:h36m-dlow-pose
@@ -34,7 +38,7 @@ for protocol in dmmgan dlow; do
         $dmmgan evaluate --method $method --data "$data" --protocol $protocol --json "$runs/results/$protocol-$method.json"
     done
 done
-for name in h36m-dmmgan h36m-dmmgan-m60 h36m-mmgan h36m-hip-only h36m-dlow-dmmgan \
+for name in h36m-dmmgan h36m-dmmgan-long h36m-dmmgan-m60 h36m-mmgan h36m-hip-only h36m-dlow-dmmgan \
         h36m-dlow-adapted h36m-stpotr h36m-dlow-pose h36m-dlow-protocol-dlow h36m-dlow-protocol-dlow-pose; do
     $dmmgan evaluate --checkpoint "$runs/$name/best.pt" --data "$data" --json "$runs/results/$name.json"
 done
