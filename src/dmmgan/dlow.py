@@ -50,11 +50,13 @@ class DLowConfig:
     # Stage 1 (the CVAE) gets the first vae_fraction of the step budget, stage 2 (the sampler)
     # the rest; the CVAE is frozen in stage 2.
     vae_fraction: float = 0.5
-    # Losses (sums of squared errors over a sequence's normalised features, as in DLow).
+    # Losses (sums of squared errors over a sequence's normalised features, as in DLow). The
+    # diversity weight was chosen on validation (docs/RESULTS.md).
     kl_weight: float = 0.1
-    diversity_weight: float = 25.0
-    # The distance scale of the diversity energy, in normalised units over a whole sequence.
-    diversity_scale: float = 25.0
+    diversity_weight: float = 400.0
+    # The distance scale s of the diversity energy exp(-D / s), per feature: D is divided by
+    # sqrt(T_pred * F), so 0.5 means half a standard deviation per feature, in any protocol.
+    diversity_scale: float = 0.5
     sampler_kl_weight: float = 1.0
 
     def __post_init__(self) -> None:
