@@ -264,7 +264,8 @@ def dlow_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, flo
     model, cfg, step = trainer.model, trainer.config.model, trainer.state.step
     observed = model.frames(batch["observed_pose"], batch["observed_hip"])  # (B, T_obs, F)
     future = model.frames(batch["future_pose"], batch["future_hip"])  # (B, T_pred, F)
-    stage_1, boundary = step < vae_steps(trainer), vae_steps(trainer)
+    boundary = vae_steps(trainer)
+    stage_1 = step < boundary
     model.vae.requires_grad_(stage_1)
     optimizer = "vae" if stage_1 else "sampler"
     trainer.optimizers[optimizer].zero_grad(set_to_none=True)
