@@ -6,6 +6,7 @@ resume across DLow's stage boundary, and the "not applicable" metrics of a deter
 
 from __future__ import annotations
 
+import importlib.util
 import json
 
 import numpy as np
@@ -230,3 +231,23 @@ def test_torchscript_export(method: str, tmp_path, synthetic_archive) -> None:
         np.testing.assert_allclose(first, predictor.predict_numpy(history.numpy()), atol=1e-4, rtol=0)
     else:  # a new Gaussian for every call
         assert np.abs(first - second).max() > 0
+
+
+@pytest.mark.skipif(importlib.util.find_spec("onnxruntime") is None
+                    or importlib.util.find_spec("onnx") is None,
+                    reason="onnx and onnxruntime are not installed (pip install 'dmmgan[export]')")
+def test_stpotr_onnx_export_takes_any_batch(tmp_path, synthetic_archive) -> None:
+    import onnxruntime
+
+    from dmmgan.export import export
+
+    best = train(_tiny_run_config("stpotr", steps=2), archive=synthetic_archive,
+                 protocol=get_protocol("dmmgan"), out=tmp_path / "run", progress=False)
+    predictor = Predictor.from_checkpoint(best)
+    session = onnxruntime.InferenceSession(str(export(predictor, tmp_path / "model.onnx", "onnx")),
+                                           providers=["CPUExecutionProvider"])
+    windows = make_windows(synthetic_archive, get_protocol("dmmgan"), "test")
+    histories = windows.gather(np.array([0, 40, 80]))[:, :5]
+    for batch in (histories[:1], histories):  # the trace used batch 2
+        (joints,) = session.run(None, {"history": batch.astype(np.float32)})
+        np.testing.assert_allclose(joints, predictor.predict_numpy(batch), atol=1e-4, rtol=0)

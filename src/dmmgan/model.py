@@ -133,9 +133,10 @@ class SinusoidalPositionalEncoding(nn.Module):
         table[:, 1::2] = torch.cos(position * frequency[: d_model // 2])
         self.register_buffer("table", table, persistent=False)  # (max_len, d)
 
-    def forward(self, x: Tensor) -> Tensor:
-        """``(B, T, d) -> (B, T, d)``."""
-        return x + self.table[: x.shape[1]]
+    def forward(self, x: Tensor, positions: Tensor | None = None) -> Tensor:
+        """``(B, T, d) -> (B, T, d)``; token ``t`` gets the encoding of ``positions[t]``
+        (``(T,)`` long, default ``t``)."""
+        return x + (self.table[: x.shape[1]] if positions is None else self.table[positions])
 
 
 class SequenceEncoder(nn.Module):
@@ -163,12 +164,15 @@ class SequenceEncoder(nn.Module):
             layer, num_layers, norm=nn.LayerNorm(d_model), enable_nested_tensor=False
         )
 
-    def forward(self, x: Tensor, offset: Tensor | None = None) -> Tensor:
-        """``(B, T, in_dim) -> (B, T, d)``; ``offset`` (``(T, d)``) is added to the embedding."""
-        h = self.position(self.embed(x))
+    def forward(self, x: Tensor, offset: Tensor | None = None, *, positions: Tensor | None = None,
+                mask: Tensor | None = None) -> Tensor:
+        """``(B, T, in_dim) -> (B, T, d)``; ``offset`` (``(T, d)``) is added to the embedding,
+        ``positions`` (``(T,)`` long) replaces the tokens' positions ``0 .. T-1``, and ``mask``
+        (``(T, T)`` bool, True: may not attend) restricts the attention."""
+        h = self.position(self.embed(x), positions)
         if offset is not None:
             h = h + offset
-        return self.encoder(h)
+        return self.encoder(h, mask=mask)
 
 
 class PoseGenerator(nn.Module):

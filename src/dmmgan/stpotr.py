@@ -91,6 +91,15 @@ class STPOTR(nn.Module):
                      dropout=config.dropout)
         self.spatial = SequenceEncoder(in_dim=3, d_model=config.joint_dim, max_len=joints,
                                        num_layers=1, **sizes)
+        # The spatial transformer sees the T_obs * (J - 1) joint tokens of a history at once,
+        # each attending only to the joints of its own frame, with its joint's position. (One
+        # sequence per frame would be the same, but would fold T_obs into the batch axis, which
+        # ONNX export freezes to the traced batch size.)
+        frame = torch.arange(config.observed_frames).repeat_interleave(joints)
+        self.register_buffer("joint_positions", torch.arange(joints).repeat(config.observed_frames),
+                             persistent=False)  # (T_obs (J - 1),)
+        self.register_buffer("other_frames", frame[:, None] != frame[None, :],
+                             persistent=False)  # (T_obs (J - 1), T_obs (J - 1)) bool
         self.temporal = SequenceEncoder(in_dim=joints * config.joint_dim, d_model=config.d_model,
                                         max_len=config.observed_frames,
                                         num_layers=config.num_layers, **sizes)
@@ -113,8 +122,9 @@ class STPOTR(nn.Module):
         check_shape("observed_pose", observed_pose, (None, cfg.observed_frames, cfg.pose_dim))
         batch = observed_pose.shape[0]
         check_shape("observed_hip", observed_hip, (batch, cfg.observed_frames, 3))
-        joints = observed_pose.unflatten(-1, (-1, 3)).flatten(0, 1)  # (B T_obs, J - 1, 3)
-        spatial = self.spatial(joints).view(batch, cfg.observed_frames, -1)  # (B, T_obs, (J-1) d_j)
+        joints = observed_pose.reshape(batch, -1, 3)  # (B, T_obs (J - 1), 3)
+        spatial = self.spatial(joints, positions=self.joint_positions, mask=self.other_frames)
+        spatial = spatial.reshape(batch, cfg.observed_frames, -1)  # (B, T_obs, (J - 1) d_j)
         memory = self.temporal(spatial)  # (B, T_obs, d)
         last_pose = observed_pose[:, -1]  # (B, P)
         queries = self.pose_query(last_pose)[:, None] + self.pose_steps  # (B, T_pred, d)
