@@ -29,6 +29,8 @@ train_together dlow:dmmgan:h36m-dlow:h36m-dlow-dmmgan
 [ -d "$runs/h36m-dmmgan-long" ] || cp -r "$runs/h36m-dmmgan" "$runs/h36m-dmmgan-long"
 $dmmgan train --data "$data" --out "$runs/h36m-dmmgan-long" --resume --steps 6000 --minutes 66 \
     > "$runs/h36m-dmmgan-long.log" 2>&1
+# Rotation augmentation, both variants (session 2).
+train_together dmmgan:dmmgan:h36m-dmmgan-rotation:h36m-dmmgan-rotation dmmgan:mmgan:h36m-dmmgan-rotation:h36m-mmgan-rotation
 # The paper's baselines (session 2).
 train_together dmmgan:-:h36m-dlow-adapted:h36m-dlow-adapted dmmgan:-:h36m-stpotr:h36m-stpotr
 train_together dmmgan:-:h36m-dlow-pose:h36m-dlow-pose
@@ -39,6 +41,7 @@ for protocol in dmmgan dlow; do
     done
 done
 for name in h36m-dmmgan h36m-dmmgan-long h36m-dmmgan-m60 h36m-mmgan h36m-hip-only h36m-dlow-dmmgan \
+        h36m-dmmgan-rotation h36m-mmgan-rotation \
         h36m-dlow-adapted h36m-stpotr h36m-dlow-pose h36m-dlow-protocol-dlow h36m-dlow-protocol-dlow-pose; do
     $dmmgan evaluate --checkpoint "$runs/$name/best.pt" --data "$data" --json "$runs/results/$name.json"
 done
