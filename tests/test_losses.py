@@ -225,3 +225,43 @@ def test_sequence_sse_broadcasts_over_samples() -> None:
     pred = torch.ones(2, 5, 3, 4)
     assert sequence_sse(pred, target).shape == (2, 5)
     assert torch.all(sequence_sse(pred, target) == 12.0)
+
+
+def test_metric_distance_is_the_summed_frame_norm() -> None:
+    from dmmgan.losses import metric_distance
+
+    pred = torch.zeros(1, 2, 3, 4)
+    pred[0, 1, :, 0] = 3.0
+    pred[0, 1, :, 1] = 4.0  # 5 from zero in every frame
+    target = torch.zeros(1, 3, 4)
+    torch.testing.assert_close(metric_distance(pred, target[:, None]), torch.tensor([[0.0, 15.0]]))
+
+
+def test_weighted_mse_weighs_features() -> None:
+    from dmmgan.losses import weighted_mse
+
+    pred, target = torch.ones(2, 3, 2), torch.zeros(2, 3, 2)
+    torch.testing.assert_close(weighted_mse(pred, target), torch.tensor(1.0))
+    torch.testing.assert_close(weighted_mse(pred, target, torch.tensor([0.0, 4.0])), torch.tensor(2.0))
+
+
+def test_multimodal_loss_matches_each_future_to_its_nearest_sample() -> None:
+    from dmmgan.losses import metric_distance, multimodal_loss
+
+    pred = torch.stack([torch.zeros(2, 3), torch.full((2, 3), 10.0)])[None].requires_grad_(True)  # (1, 2, T=2, D=3)
+    futures = torch.stack([torch.full((2, 3), 1.0), torch.full((2, 3), 9.0), torch.full((2, 3), 50.0)])[None]
+    valid = torch.tensor([[True, True, False]])  # the third is no neighbour
+    distance = metric_distance(pred[:, None], futures[:, :, None])  # (1, K, N)
+    loss = multimodal_loss(pred, futures, valid, distance=distance)
+    torch.testing.assert_close(loss, torch.tensor(1.0))  # (1^2 + 1^2) / 2
+    loss.backward()
+    assert (pred.grad[0, 0] < 0).all() and (pred.grad[0, 1] > 0).all()  # both pulled to their match
+    none = multimodal_loss(pred, futures, torch.zeros(1, 3, dtype=torch.bool), distance=distance)
+    assert none.item() == 0.0
+
+
+def test_similarity_loss_takes_one_threshold_per_joint() -> None:
+    pred = torch.zeros(1, 2, 1, 2, 3)
+    pred[0, 1, 0, :, 0] = 1.0  # both joints 1 apart
+    per_joint = similarity_loss(pred, epsilon=torch.tensor([0.5, 3.0]), variant="hinge")
+    torch.testing.assert_close(per_joint, torch.tensor((0.0 + 2.0 ** 2) / 2))

@@ -206,6 +206,8 @@ def test_wrong_shapes_are_rejected() -> None:
         ({"num_joints": 1}, "num_joints"),
         ({"dropout": 1.0}, "dropout"),
         ({"gru_hidden": -3}, "gru_hidden"),
+        ({"bone_lengths": "fixed"}, "bone_lengths"),
+        ({"parents": (-1, 0)}, "parents"),
     ],
 )
 def test_config_validation(overrides: dict, message: str) -> None:
@@ -243,3 +245,49 @@ def test_tiny_model_overfits_one_batch() -> None:
         loss.backward()
         optimiser.step()
     assert loss_fn().item() < 0.1 * initial
+
+
+def test_body_projection_keeps_directions_and_sets_the_lengths(skeleton_15) -> None:
+    from dmmgan.model import BodyProjection
+
+    projection = BodyProjection(skeleton_15.parents)
+    pose_dim = (skeleton_15.num_joints - 1) * 3
+    stats = {"pose_mean": torch.randn(pose_dim) * 0.1, "pose_std": torch.rand(pose_dim) + 0.5}
+    projection.use_statistics(stats)
+    pose = torch.randn(6, pose_dim)  # normalised, arbitrary (broken) bodies
+    lengths = torch.rand(6, skeleton_15.num_joints - 1) * 0.3 + 0.1
+    projected = projection(pose, lengths)
+
+    def bones(normalised: torch.Tensor) -> torch.Tensor:  # (M, J-1, 3), metres, by hand
+        joints = torch.cat([torch.zeros(len(normalised), 1, 3),
+                            (normalised * stats["pose_std"] + stats["pose_mean"]).view(len(normalised), -1, 3)], 1)
+        return torch.stack([joints[:, c] - joints[:, p] for c, p in skeleton_15.bones], 1)
+
+    before, after = bones(pose), bones(projected)
+    torch.testing.assert_close(torch.linalg.vector_norm(after, dim=-1), lengths)
+    cosine = torch.nn.functional.cosine_similarity(before, after, dim=-1)
+    torch.testing.assert_close(cosine, torch.ones_like(cosine))
+    # A body that already has the lengths is left as it is.
+    torch.testing.assert_close(projection(projected, lengths), projected, atol=1e-5, rtol=1e-5)
+
+
+def test_projected_rollouts_keep_the_observed_bone_lengths(skeleton_15) -> None:
+    config = tiny_config(num_joints=15, num_samples=3, parents=skeleton_15.parents)
+    model = DMMGAN(config)
+    stats = {"pose_mean": torch.zeros(config.pose_dim), "pose_std": torch.full((config.pose_dim,), 0.2)}
+    model.use_statistics(stats)
+    projection = model.pose_module.projection
+    # Observed frames of one body (the same lengths in every frame), moved about.
+    body = projection(torch.randn(2, config.pose_dim), torch.rand(2, 14) * 0.3 + 0.1)
+    obs_pose = body[:, None].repeat(1, config.observed_frames, 1)
+    obs_hip = torch.randn(2, config.observed_frames, 3)
+    pose, _ = model(obs_pose, obs_hip)
+    observed_lengths = projection.lengths(obs_pose)  # (2, J-1)
+    lengths = torch.linalg.vector_norm(projection.bones(pose), dim=-1)  # (2, N, T, J-1)
+    torch.testing.assert_close(lengths, observed_lengths[:, None, None].expand_as(lengths))
+    forced = model.rollout_teacher_forced(obs_pose, torch.randn(2, 4, config.pose_dim),
+                                          torch.tensor([0, 2]), ratio=0.5)
+    forced_lengths = torch.linalg.vector_norm(projection.bones(forced), dim=-1)
+    torch.testing.assert_close(forced_lengths, observed_lengths[:, None].expand_as(forced_lengths))
+    # Free poses (the paper's) are not projected.
+    assert DMMGAN(dataclasses.replace(config, bone_lengths="free")).pose_module.projection is None

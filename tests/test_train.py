@@ -167,3 +167,52 @@ def test_training_batches_are_relative_to_the_last_observed_frame(synthetic_arch
     torch.testing.assert_close(hip[:, protocol.observed_frames - 1], torch.zeros(len(hip), 3),
                                atol=1e-5, rtol=0)
     assert hip[:, -1].norm(dim=-1).max() > 0.1  # the future moves away from that origin
+
+
+def test_multimodal_pool_gives_close_futures_of_other_sequences(synthetic_archive):
+    from dmmgan.multimodal import MultimodalPool, sequence_ids
+    from dmmgan.representation import pose_vectors
+    from dmmgan.train import build_trainer
+    from dmmgan.windows import make_windows
+
+    protocol = get_protocol("dmmgan")
+    windows = make_windows(synthetic_archive, protocol, "train")
+    trainer = build_trainer(RunConfig(), protocol, synthetic_archive, windows)
+    pool = MultimodalPool.build(windows, trainer.predictor.encode, size=2000, threshold=0.5,
+                                count=4, seed=0)
+    assert len(pool.last_pose) == 2000
+    chosen = torch.arange(0, len(windows), len(windows) // 32)[:32]
+    motion = windows.gather(chosen.numpy())
+    last_pose = torch.from_numpy(pose_vectors(motion[:, protocol.observed_frames - 1]))
+    futures, valid = pool.neighbours(last_pose, chosen, torch.Generator().manual_seed(0))
+    assert futures.shape == (32, 4, protocol.predicted_frames, 48) and valid.shape == (32, 4)
+    assert valid.any(), "the synthetic subjects share poses, so some windows have neighbours"
+    # Each valid future is the future of a pool window within the threshold, of another sequence.
+    own = sequence_ids(windows)[chosen.numpy()]
+    for row, column in zip(*np.nonzero(valid.numpy())):
+        match = (pool.future == futures[row, column]).flatten(1).all(1).nonzero()[:, 0]
+        assert len(match) >= 1
+        index = match[0]
+        assert torch.linalg.vector_norm(pool.last_pose[index] - last_pose[row]) < 0.5
+        assert pool.sequence[index].item() != own[row]
+
+
+def test_dmmgan_step_uses_the_multimodal_term_and_keeps_bone_lengths(synthetic_archive):
+    from dmmgan.train import build_trainer, dmmgan_step, make_batch
+    from dmmgan.windows import make_windows
+
+    protocol = get_protocol("dmmgan")
+    windows = make_windows(synthetic_archive, protocol, "train")
+    config = RunConfig.from_dict({"train": {"batch_size": 8, "multimodal_pool": 2000}})
+    trainer = build_trainer(config, protocol, synthetic_archive, windows)
+    values = dmmgan_step(trainer, make_batch(trainer, windows))
+    assert {"best", "multimodal", "similarity", "bone", "adversarial"} <= set(values)
+    assert all(np.isfinite(value) for value in values.values())
+    assert values["bone"] < 1e-8  # lengths are correct by construction
+    paper = RunConfig.from_dict({"train": {"batch_size": 8, "multimodal_weight": 0.0,
+                                           "pose_loss": "paper", "similarity_scale": "uniform"},
+                                 "model": {"bone_lengths": "free"}})
+    trainer = build_trainer(paper, protocol, synthetic_archive, windows)
+    assert trainer.pool is None
+    values = dmmgan_step(trainer, make_batch(trainer, windows))
+    assert "multimodal" not in values and values["bone"] > 0

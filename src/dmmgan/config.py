@@ -32,7 +32,9 @@ from dmmgan.windows import SplitConfig
 VARIANTS = ("dmmgan", "mmgan", "hip-only")
 # Model config fields that the protocol, the skeleton and the variant decide.
 DERIVED_MODEL_FIELDS = ("num_joints", "observed_frames", "predicted_frames", "num_samples",
-                        "use_pose_for_hip")
+                        "use_pose_for_hip", "parents")
+POSE_LOSSES = ("metric", "paper")
+SIMILARITY_SCALES = ("joint", "uniform")
 
 
 class ConfigError(ValueError):
@@ -82,6 +84,26 @@ class TrainConfig:
     similarity_weight: float = 1.0
     similarity_epsilon: float = 0.2
     similarity_fraction: float = 1.0
+    # "joint": the threshold of each joint is epsilon times that joint's spread in the training
+    # poses over the mean spread (a hip joint, which moves little about the root, gets a small
+    # one, a wrist a large one), so a real body can meet all of them; "uniform": the paper's
+    # one epsilon for every joint, which the hips can only meet by breaking the pelvis.
+    similarity_scale: str = "joint"
+    # "metric": the best sample Gamma is chosen by the evaluation's distance (the L2 norm of
+    # the whole pose vector, summed over frames) and the pose MSE terms are in metres (rescaled
+    # by the mean pose variance, so their size stays that of a z-score MSE); "paper": Gamma by
+    # the summed per-joint distance and the MSE on z-scores, in which a hip coordinate weighs
+    # ~250 times a wrist coordinate.
+    pose_loss: str = "metric"
+    # Multimodal pseudo ground truth (as in DLow's and GSPS's multimodal losses): for each
+    # training window, up to multimodal_futures futures of other training sequences whose last
+    # observed pose lies within multimodal_threshold (the metric's, metres) of its own, drawn
+    # from a pool of multimodal_pool random training windows; each is matched to its nearest
+    # sample, which gets its MSE. This gives a data term to samples other than Gamma.
+    multimodal_weight: float = 0.5
+    multimodal_threshold: float = 0.5
+    multimodal_futures: int = 4
+    multimodal_pool: int = 30_000
     # Rotating each training window about the vertical axis by a random angle.
     augment_rotation: bool = False
     log_every: int = 50
@@ -100,8 +122,16 @@ class TrainConfig:
         if self.similarity_variant not in SIMILARITY_VARIANTS:
             raise ConfigError(f"unknown similarity_variant {self.similarity_variant!r}; valid: "
                               f"{', '.join(SIMILARITY_VARIANTS)}")
+        if self.similarity_scale not in SIMILARITY_SCALES:
+            raise ConfigError(f"unknown similarity_scale {self.similarity_scale!r}; valid: "
+                              f"{', '.join(SIMILARITY_SCALES)}")
+        if self.pose_loss not in POSE_LOSSES:
+            raise ConfigError(f"unknown pose_loss {self.pose_loss!r}; valid: {', '.join(POSE_LOSSES)}")
+        for name in ("multimodal_weight", "multimodal_threshold"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"train.{name} must be >= 0, got {getattr(self, name)}")
         for name in ("steps", "batch_size", "log_every", "validate_every", "checkpoint_every",
-                     "critic_samples"):
+                     "critic_samples", "multimodal_futures", "multimodal_pool"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"train.{name} must be >= 1, got {getattr(self, name)}")
         if self.minutes < 0:
@@ -165,7 +195,7 @@ class RunConfig:
         deterministic method has no ``num_samples`` field and keeps its one sample)."""
         derived = dict(num_joints=skeleton.num_joints, observed_frames=protocol.observed_frames,
                        predicted_frames=protocol.predicted_frames, num_samples=protocol.num_samples,
-                       use_pose_for_hip=self.train.variant != "hip-only")
+                       use_pose_for_hip=self.train.variant != "hip-only", parents=skeleton.parents)
         names = {f.name for f in dataclasses.fields(self.model)}
         model = dataclasses.replace(self.model, **{key: value for key, value in derived.items()
                                                    if key in names})

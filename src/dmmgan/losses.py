@@ -27,6 +27,14 @@ def pose_distance_per_sample(pred: Tensor, target: Tensor) -> Tensor:
     return torch.linalg.vector_norm(pred - target[:, None], dim=-1).sum(dim=(2, 3))
 
 
+def metric_distance(pred: Tensor, target: Tensor) -> Tensor:
+    """The evaluation's distance between pose sequences: the L2 norm of each frame's whole pose
+    vector, summed over time (``T`` times the ADE). ``(..., T, D)`` and ``(..., T, D)``,
+    broadcast against each other -> ``(...)``; e.g. pred ``(B, N, T, D)`` against
+    ``target[:, None]`` gives ``(B, N)``."""
+    return torch.linalg.vector_norm(pred - target, dim=-1).sum(dim=-1)
+
+
 def best_sample_index(pred: Tensor, target: Tensor) -> Tensor:
     """``Gamma[b] = argmin_n D[b, n]`` (see :func:`pose_distance_per_sample`), no gradient.
 
@@ -36,28 +44,56 @@ def best_sample_index(pred: Tensor, target: Tensor) -> Tensor:
         return pose_distance_per_sample(pred, target).argmin(dim=1)
 
 
-def best_of_n_loss(pred: Tensor, target: Tensor, index: Tensor) -> Tensor:
-    """Best Loss: ``mean_{b,t,k} (pred[b, index[b], t, k] - target[b, t, k])^2``.
+def weighted_mse(pred: Tensor, target: Tensor, weights: Tensor | None = None) -> Tensor:
+    """``mean (w_k (pred - target)^2)`` over all elements, with per-feature weights
+    ``weights (D,)`` on the last axis (``None``: all 1, the plain MSE). pred and target
+    ``(..., D)`` of the same shape -> scalar."""
+    squared = (pred - target).pow(2)
+    return (squared if weights is None else squared * weights).mean()
+
+
+def best_of_n_loss(pred: Tensor, target: Tensor, index: Tensor,
+                   weights: Tensor | None = None) -> Tensor:
+    """Best Loss: ``mean_{b,t,k} w_k (pred[b, index[b], t, k] - target[b, t, k])^2``.
 
     The mean squared error of the selected sample ``Gamma`` only (the paper sums the per-frame
-    MSE over time: the same up to the constant factor ``T``).
+    MSE over time: the same up to the constant factor ``T``). ``weights (D,)`` as in
+    :func:`weighted_mse`.
 
     pred ``(B, N, T, D)``, target ``(B, T, D)``, index ``(B,)`` long -> scalar.
     """
     rows = torch.arange(pred.shape[0], device=pred.device)
-    return F.mse_loss(pred[rows, index], target)
+    return weighted_mse(pred[rows, index], target, weights)
 
 
-def teacher_forcing_loss(teacher_forced: Tensor, target: Tensor) -> Tensor:
-    """Teacher Forcing Loss: ``mean (teacher_forced - target)^2``.
+def teacher_forcing_loss(teacher_forced: Tensor, target: Tensor,
+                         weights: Tensor | None = None) -> Tensor:
+    """Teacher Forcing Loss: ``mean w_k (teacher_forced - target)^2``.
 
     teacher_forced ``(B, T, D)`` (the teacher-forced roll-out of sample ``Gamma``),
-    target ``(B, T, D)`` -> scalar.
+    target ``(B, T, D)``, ``weights (D,)`` as in :func:`weighted_mse` -> scalar.
     """
-    return F.mse_loss(teacher_forced, target)
+    return weighted_mse(teacher_forced, target, weights)
 
 
-def similarity_loss(pred_pose: Tensor, *, epsilon: float, variant: str = "paper") -> Tensor:
+def multimodal_loss(pred: Tensor, futures: Tensor, valid: Tensor, *, distance: Tensor,
+                    weights: Tensor | None = None) -> Tensor:
+    """Multimodal pseudo ground truth: each valid future is matched to its nearest sample,
+    and that sample gets the (weighted) MSE to it; the mean over valid futures (0 if none).
+
+    pred ``(B, N, T, D)``, futures ``(B, K, T, D)``, valid ``(B, K)`` bool, distance
+    ``(B, K, N)`` (no gradient needed: it only picks the match), ``weights (D,)`` -> scalar.
+    """
+    nearest = distance.argmin(dim=-1)  # (B, K)
+    rows = torch.arange(pred.shape[0], device=pred.device)[:, None]
+    squared = (pred[rows, nearest] - futures).pow(2)  # (B, K, T, D)
+    if weights is not None:
+        squared = squared * weights
+    per_future = squared.mean(dim=(-2, -1))  # (B, K)
+    return (per_future * valid).sum() / valid.sum().clamp_min(1)
+
+
+def similarity_loss(pred_pose: Tensor, *, epsilon: float | Tensor, variant: str = "paper") -> Tensor:
     """Similarity Loss on the closest pair of samples.
 
     ``Gamma1, Gamma2 = argmin_{g1 != g2} sum_t sum_j d(pred[g1, t, j], pred[g2, t, j])``,
@@ -71,7 +107,8 @@ def similarity_loss(pred_pose: Tensor, *, epsilon: float, variant: str = "paper"
       of the closest pair that are closer than ``epsilon``, and is zero once all are
       ``epsilon`` apart.
 
-    The pair is chosen without gradient; the loss is the mean over the batch.
+    The pair is chosen without gradient; the loss is the mean over the batch. ``epsilon`` is
+    one threshold (the paper's) or one per joint, ``(J',)``.
 
     pred_pose ``(B, N, T, J', 3)`` with ``N >= 2`` -> scalar.
     """

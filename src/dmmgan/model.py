@@ -14,11 +14,15 @@ Nothing here assumes a particular skeleton: ``ModelConfig.num_joints`` sets ``P`
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import torch
 from torch import Tensor, nn
 from torch.nn.attention import SDPBackend, sdpa_kernel
+
+
+BONE_LENGTH_MODES = ("observed", "free")
 
 
 @dataclass
@@ -49,6 +53,14 @@ class ModelConfig:
     # all N roll-outs as one batched GRU call per step. False: N separate GRU generators as
     # drawn in the paper's figure (N times the parameters, N calls per step).
     share_generators: bool = True
+    # The skeleton's parent of each joint (derived from the skeleton, like num_joints). Empty:
+    # the generators' poses are free. Otherwise, with bone_lengths = "observed", every
+    # generated frame is rebuilt from its bone directions and the bone lengths of the observed
+    # frames, inside the roll-out, so no future has a stretched or shrunk limb.
+    parents: tuple[int, ...] = ()
+    # "observed": bone lengths correct by construction (BodyProjection); "free": the paper's
+    # unconstrained poses, shaped only by the bone length loss.
+    bone_lengths: str = "observed"
     # Width sigma of the hip module's two encoders and its GRU state: the trajectory is 3
     # numbers per frame, so half the pose module's sizes suffice.
     hip_d_model: int = 64
@@ -84,6 +96,12 @@ class ModelConfig:
                     f"ModelConfig.{name}={getattr(self, name)} must be divisible by "
                     f"num_heads={self.num_heads}"
                 )
+        if self.bone_lengths not in BONE_LENGTH_MODES:
+            raise ValueError(f"ModelConfig.bone_lengths must be one of {BONE_LENGTH_MODES}, "
+                             f"got {self.bone_lengths!r}")
+        if self.parents and len(self.parents) != self.num_joints:
+            raise ValueError(f"ModelConfig.parents has {len(self.parents)} entries for "
+                             f"{self.num_joints} joints")
         for name in ("dropout", "critic_dropout"):
             if not 0.0 <= getattr(self, name) < 1.0:
                 raise ValueError(
@@ -94,6 +112,11 @@ class ModelConfig:
     def pose_dim(self) -> int:
         """``P = (J - 1) * 3``, the features of one hip-relative pose frame."""
         return (self.num_joints - 1) * 3
+
+    @property
+    def projects_bones(self) -> bool:
+        """Whether the generators rebuild each frame with the observed bone lengths."""
+        return self.bone_lengths == "observed" and bool(self.parents)
 
     @property
     def motion_dim(self) -> int:
@@ -175,6 +198,53 @@ class SequenceEncoder(nn.Module):
         return self.encoder(h, mask=mask)
 
 
+class BodyProjection(nn.Module):
+    """Rebuilds normalised poses from their bone directions and given bone lengths.
+
+    A pose ``x`` (the ``J - 1`` non-root joints relative to the root) has one bone per non-root
+    joint ``c``: ``b_c = x_c - x_parent(c)`` (``x_root = 0``), i.e. ``b = D x``. The projection
+    keeps each bone's direction, sets its length, and sums the bones back along the chain,
+    ``x = D^-1 b``. Both maps are fixed matrices, so the projection is two small matrix
+    products and a normalisation, cheap enough to run at every step of a roll-out.
+
+    The poses are z-scores: :meth:`use_statistics` gives the normalisation (not saved in the
+    state dict; the checkpoint's normalizer sets it, see :class:`~dmmgan.predict.Predictor`).
+    """
+
+    def __init__(self, parents: tuple[int, ...]) -> None:
+        super().__init__()
+        count = len(parents) - 1
+        difference = torch.eye(count)
+        for child, parent in enumerate(parents[1:]):
+            if parent > 0:
+                difference[child, parent - 1] = -1.0
+        self.register_buffer("to_bones", difference, persistent=False)  # D: (J-1, J-1)
+        self.register_buffer("to_joints", torch.linalg.inv(difference), persistent=False)
+        self.register_buffer("mean", torch.zeros(count * 3), persistent=False)  # (P,)
+        self.register_buffer("std", torch.ones(count * 3), persistent=False)  # (P,)
+
+    def use_statistics(self, stats: Mapping[str, Tensor]) -> None:
+        """Take the pose normalisation ``pose_mean``, ``pose_std`` ``(P,)`` of a normalizer."""
+        self.mean.copy_(stats["pose_mean"])
+        self.std.copy_(stats["pose_std"])
+
+    def bones(self, pose: Tensor) -> Tensor:
+        """Normalised ``pose (..., P)`` -> bone vectors in metres ``(..., J-1, 3)``."""
+        joints = (pose * self.std + self.mean).unflatten(-1, (-1, 3))
+        return self.to_bones @ joints
+
+    def lengths(self, pose: Tensor) -> Tensor:
+        """Normalised observed ``pose (B, T_obs, P)`` -> mean bone lengths ``(B, J-1)``, metres."""
+        return torch.linalg.vector_norm(self.bones(pose), dim=-1).mean(dim=1)
+
+    def forward(self, pose: Tensor, lengths: Tensor) -> Tensor:
+        """Normalised ``pose (M, P)``, ``lengths (M, J-1)`` -> normalised ``(M, P)``."""
+        bones = self.bones(pose)
+        direction = bones / torch.linalg.vector_norm(bones, dim=-1, keepdim=True).clamp_min(1e-6)
+        joints = self.to_joints @ (direction * lengths[..., None])
+        return (joints.flatten(-2) - self.mean) / self.std
+
+
 class PoseGenerator(nn.Module):
     """One GRU generator: rolls out future poses from a prior, predicting per-frame residuals."""
 
@@ -191,13 +261,16 @@ class PoseGenerator(nn.Module):
         steps: int,
         teacher: Tensor | None = None,
         feed_teacher: Tensor | None = None,
+        project: Callable[[Tensor], Tensor] | None = None,
     ) -> Tensor:
         """Roll out ``steps`` poses for ``M`` independent sequences.
 
         prior ``(M, prior_dim)``; last_pose ``(M, P)``, the input of the first step;
         teacher ``(M, steps, P)`` and feed_teacher ``(M, steps - 1)`` bool: where
         ``feed_teacher[m, t]``, step ``t + 1`` gets ``teacher[m, t]`` as its previous pose
-        instead of the prediction of step ``t``. Returns ``(M, steps, P)``.
+        instead of the prediction of step ``t``. ``project`` ``(M, P) -> (M, P)``, when given,
+        turns every predicted frame into a valid body before it is output and fed back.
+        Returns ``(M, steps, P)``.
         """
         h = torch.tanh(self.init_hidden(prior))  # (M, H)
         previous = last_pose  # (M, P)
@@ -205,6 +278,8 @@ class PoseGenerator(nn.Module):
         for t in range(steps):
             h = self.cell(torch.cat([previous, prior], dim=-1), h)
             previous = previous + self.head(h)  # residual: next = previous + delta
+            if project is not None:
+                previous = project(previous)
             outputs.append(previous)
             if feed_teacher is not None and t + 1 < steps:
                 previous = torch.where(feed_teacher[:, t, None], teacher[:, t], previous)
@@ -241,6 +316,15 @@ class PoseModule(nn.Module):
             )
             for _ in range(num_generators)
         )
+        self.projection = BodyProjection(config.parents) if config.projects_bones else None
+
+    def _projector(self, observed_pose: Tensor, repeats: int = 1) -> Callable[[Tensor], Tensor] | None:
+        """The per-frame projection onto the observed bone lengths, for roll-outs of ``repeats``
+        sequences per history (``None`` when the poses are free)."""
+        if self.projection is None:
+            return None
+        lengths = self.projection.lengths(observed_pose).repeat_interleave(repeats, dim=0)
+        return lambda pose: self.projection(pose, lengths)
 
     def priors(self, observed_pose: Tensor) -> Tensor:
         """``(B, T_obs, P) -> (B, N, prior_dim)``: the priors ``z = f(l_E)``."""
@@ -259,10 +343,12 @@ class PoseModule(nn.Module):
                 priors.reshape(batch * cfg.num_samples, cfg.prior_dim),
                 last_pose.repeat_interleave(cfg.num_samples, dim=0),
                 cfg.predicted_frames,
+                project=self._projector(observed_pose, cfg.num_samples),
             )  # (B * N, T_pred, P)
             return flat.view(batch, cfg.num_samples, cfg.predicted_frames, cfg.pose_dim)
+        project = self._projector(observed_pose)
         rollouts = [
-            generator(priors[:, n], last_pose, cfg.predicted_frames)
+            generator(priors[:, n], last_pose, cfg.predicted_frames, project=project)
             for n, generator in enumerate(self.generators)
         ]
         return torch.stack(rollouts, dim=1)
@@ -296,12 +382,14 @@ class PoseModule(nn.Module):
         draws = torch.rand(batch, steps - 1, generator=generator, device=draw_device)
         feed_teacher = (draws < ratio).to(observed_pose.device)  # (B, T_pred - 1)
         if self.config.share_generators:
-            return self.generators[0](prior, last_pose, steps, teacher_pose, feed_teacher)
+            return self.generators[0](prior, last_pose, steps, teacher_pose, feed_teacher,
+                                      project=self._projector(observed_pose))
         output = observed_pose.new_empty(batch, steps, self.config.pose_dim)
         for n in sample_index.unique().tolist():
             chosen = sample_index == n
             output[chosen] = self.generators[n](
-                prior[chosen], last_pose[chosen], steps, teacher_pose[chosen], feed_teacher[chosen]
+                prior[chosen], last_pose[chosen], steps, teacher_pose[chosen], feed_teacher[chosen],
+                project=self._projector(observed_pose[chosen]),
             )
         return output
 
@@ -382,6 +470,12 @@ class DMMGAN(nn.Module):
         self.config = config
         self.pose_module = PoseModule(config)
         self.hip_module = HipModule(config)
+
+    def use_statistics(self, stats: Mapping[str, Tensor]) -> None:
+        """Give the model the normalisation it works in (``pose_mean``, ``pose_std``), which the
+        bone projection needs to measure lengths in metres. A no-op for free poses."""
+        if self.pose_module.projection is not None:
+            self.pose_module.projection.use_statistics(stats)
 
     def forward(self, observed_pose: Tensor, observed_hip: Tensor) -> tuple[Tensor, Tensor]:
         """observed_pose ``(B, T_obs, P)``, observed_hip ``(B, T_obs, 3)`` ->

@@ -82,6 +82,8 @@ class Predictor:
         self.skeleton = skeleton
         stats = normalizer.to_arrays()
         self.stats = {name: torch.from_numpy(value).to(self.device) for name, value in stats.items()}
+        if hasattr(self.model, "use_statistics"):  # DMMGAN's bone projection works in metres
+            self.model.use_statistics(self.stats)
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str | torch.device = "cpu") -> "Predictor":

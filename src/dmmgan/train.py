@@ -41,6 +41,7 @@ from dmmgan.data import MotionArchive
 from dmmgan.evaluate import evaluate
 from dmmgan.methods import build_model
 from dmmgan.model import Critic
+from dmmgan.multimodal import MultimodalPool
 from dmmgan.predict import Predictor
 from dmmgan.protocols import Protocol
 from dmmgan.representation import Normalizer
@@ -73,6 +74,7 @@ class Trainer:
     optimizers: dict[str, torch.optim.Optimizer]
     sampler: torch.Generator
     state: TrainState
+    train_windows: WindowSet
 
     def payload(self, *, with_training_state: bool) -> dict:
         content = {
@@ -95,6 +97,13 @@ class Trainer:
     def __post_init__(self) -> None:
         self.predictor = Predictor(model=self.model, normalizer=self.normalizer,
                                    protocol=self.protocol, skeleton=self.archive.skeleton)
+        cfg = self.config.train
+        # DMMGAN's pseudo ground truth, derived from the data and the seed (not saved).
+        self.pool = None
+        if cfg.method == "dmmgan" and cfg.multimodal_weight > 0:
+            self.pool = MultimodalPool.build(
+                self.train_windows, self.predictor.encode, size=cfg.multimodal_pool,
+                threshold=cfg.multimodal_threshold, count=cfg.multimodal_futures, seed=cfg.seed)
 
 
 def _networks(config: RunConfig) -> tuple[torch.nn.Module, Critic | None,
@@ -125,7 +134,7 @@ def build_trainer(config: RunConfig, protocol: Protocol, archive: MotionArchive,
     model, critic, optimizers = _networks(config)
     return Trainer(config=config, protocol=protocol, archive=archive, normalizer=normalizer,
                    model=model, critic=critic, optimizers=optimizers, sampler=sampler,
-                   state=TrainState())
+                   state=TrainState(), train_windows=train_windows)
 
 
 def restore_trainer(path: Path, archive: MotionArchive) -> Trainer:
@@ -153,6 +162,7 @@ def restore_trainer(path: Path, archive: MotionArchive) -> Trainer:
         normalizer=Normalizer.from_arrays({k: v.numpy() for k, v in content["normalizer"].items()}),
         model=model, critic=critic, optimizers=optimizers,
         sampler=torch.Generator(), state=TrainState(**content["state"]),
+        train_windows=make_windows(archive, protocol, "train", config.split),
     )
     torch.set_rng_state(content["rng"]["torch"])
     trainer.sampler.set_state(content["rng"]["sampler"])
@@ -161,21 +171,22 @@ def restore_trainer(path: Path, archive: MotionArchive) -> Trainer:
 
 def make_batch(trainer: Trainer, windows: WindowSet) -> dict[str, torch.Tensor]:
     """A random batch, normalised: ``observed_pose (B, T_obs, P)``, ``observed_hip (B, T_obs, 3)``,
-    ``future_pose (B, T_pred, P)``, ``future_hip (B, T_pred, 3)``, and ``future_joints
-    (B, T_pred, J, 3)`` hip-relative in metres (root row zero)."""
+    ``future_pose (B, T_pred, P)``, ``future_hip (B, T_pred, 3)``, ``future_joints
+    (B, T_pred, J, 3)`` hip-relative in metres (root row zero), and the windows' indices
+    ``window (B,)``."""
     train, t_obs = trainer.config.train, trainer.protocol.observed_frames
-    indices = torch.randint(len(windows), (train.batch_size,), generator=trainer.sampler).numpy()
-    motion = torch.from_numpy(windows.gather(indices))  # (B, T, J, 3)
+    indices = torch.randint(len(windows), (train.batch_size,), generator=trainer.sampler)
+    motion = torch.from_numpy(windows.gather(indices.numpy()))  # (B, T, J, 3)
     if train.augment_rotation:
         angle = torch.rand(len(motion), generator=trainer.sampler) * 2 * math.pi
         cos, sin, zero, one = angle.cos(), angle.sin(), torch.zeros_like(angle), torch.ones_like(angle)
         rotation = torch.stack([cos, -sin, zero, sin, cos, zero, zero, zero, one], -1).view(-1, 3, 3)
         motion = torch.einsum("bij,btkj->btki", rotation, motion)
     pose, hip = trainer.predictor.encode(motion, last_observed=t_obs - 1)
-    future = motion[:, t_obs:]
+    relative = motion - motion[:, :, :1]
     return {"observed_pose": pose[:, :t_obs], "observed_hip": hip[:, :t_obs],
             "future_pose": pose[:, t_obs:], "future_hip": hip[:, t_obs:],
-            "future_joints": future - future[:, :, :1]}
+            "future_joints": relative[:, t_obs:], "window": indices}
 
 
 def _update(trainer: Trainer, name: str, terms: dict[str, torch.Tensor], weights: dict[str, float],
@@ -202,12 +213,20 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
     batch_size, num_samples = real.shape[0], trainer.config.model.num_samples
 
     # The generator's pose samples, then hip trajectories for just the samples that the losses
-    # use (the best one, a few random ones for the critic, and the ground-truth pose): 3 + k
-    # instead of N roll-outs of the hip module.
+    # use (the best one, a few random ones for the critic, and the ground-truth pose): 2 + k
+    # instead of N + 1 roll-outs of the hip module.
     pose = model.pose_module(batch["observed_pose"])  # (B, N, T, P)
-    metres = (pose * stats["pose_std"] + stats["pose_mean"]).unflatten(-1, (-1, 3))  # (B, N, T, J-1, 3)
+    metres = pose * stats["pose_std"] + stats["pose_mean"]  # (B, N, T, P)
     true_joints = batch["future_joints"]  # (B, T, J, 3)
-    best = losses.best_sample_index(metres, true_joints[:, :, 1:])  # (B,)
+    true_metres = true_joints[:, :, 1:].flatten(2)  # (B, T, P)
+    with torch.no_grad():
+        if cfg.pose_loss == "metric":
+            best = losses.metric_distance(metres, true_metres[:, None]).argmin(dim=1)  # (B,)
+        else:
+            best = losses.best_sample_index(metres.unflatten(-1, (-1, 3)), true_joints[:, :, 1:])
+    # Per-feature weights of the pose MSE terms: metres (rescaled) or z-scores (None).
+    variance = stats["pose_std"].pow(2)
+    weights = variance / variance.mean() if cfg.pose_loss == "metric" else None
     rows = torch.arange(batch_size)
     chosen = torch.randint(num_samples, (batch_size, cfg.critic_samples), generator=trainer.sampler)
     predicted = torch.cat([pose[rows, best][:, None], pose[rows[:, None], chosen]], 1)  # (B, 1 + k, T, P)
@@ -230,28 +249,48 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
     # Generator step.
     trainer.optimizers["generator"].zero_grad(set_to_none=True)
     terms = {
-        "best": losses.best_of_n_loss(pose, batch["future_pose"], best),
+        "best": losses.best_of_n_loss(pose, batch["future_pose"], best, weights),
         # The hip of the best sample, and the hip given the true future pose.
         "hip": losses.best_of_n_loss(hip, batch["future_hip"], torch.zeros_like(best))
         + losses.best_of_n_loss(hip, batch["future_hip"], torch.full_like(best, hip.shape[1] - 1)),
         "teacher": losses.teacher_forcing_loss(
             model.rollout_teacher_forced(batch["observed_pose"], batch["future_pose"], best,
                                          ratio=cfg.teacher_forcing_ratio, generator=trainer.sampler),
-            batch["future_pose"]),
+            batch["future_pose"], weights),
         "bone": losses.bone_length_loss(
-            torch.cat([torch.zeros_like(metres[..., :1, :]), metres], -2), true_joints,
-            trainer.archive.skeleton.bones),
+            torch.cat([torch.zeros_like(metres[..., :3]), metres], -1).unflatten(-1, (-1, 3)),
+            true_joints, trainer.archive.skeleton.bones),
         "adversarial": losses.generator_adversarial_loss(critic(observed_k, fake)),
     }
-    weights = {"best": cfg.best_weight, "hip": cfg.hip_weight, "teacher": cfg.teacher_forcing_weight,
+    factors = {"best": cfg.best_weight, "hip": cfg.hip_weight, "teacher": cfg.teacher_forcing_weight,
                "bone": cfg.bone_weight, "adversarial": cfg.adversarial_weight}
+    if trainer.pool is not None:
+        last_pose = batch["observed_pose"][:, -1] * stats["pose_std"] + stats["pose_mean"]  # (B, P)
+        futures, valid = trainer.pool.neighbours(last_pose, batch["window"], trainer.sampler)
+        with torch.no_grad():
+            distance = losses.metric_distance(
+                metres[:, None], (futures * stats["pose_std"] + stats["pose_mean"])[:, :, None])
+        terms["multimodal"] = losses.multimodal_loss(pose, futures, valid, distance=distance,
+                                                     weights=weights)
+        factors["multimodal"] = cfg.multimodal_weight
     if cfg.uses_similarity and trainer.state.step < cfg.similarity_fraction * cfg.steps:
-        epsilon = cfg.similarity_epsilon * trainer.protocol.predicted_frames
-        terms["similarity"] = losses.similarity_loss(metres, epsilon=epsilon,
-                                                     variant=cfg.similarity_variant)
-        weights["similarity"] = cfg.similarity_weight
-    values = _update(trainer, "generator", terms, weights, trainer.state.step / cfg.steps)
+        terms["similarity"] = losses.similarity_loss(
+            metres.unflatten(-1, (-1, 3)), epsilon=similarity_thresholds(trainer),
+            variant=cfg.similarity_variant)
+        factors["similarity"] = cfg.similarity_weight
+    values = _update(trainer, "generator", terms, factors, trainer.state.step / cfg.steps)
     return {**values, "critic": critic_loss.item(), "penalty": penalty.item()}
+
+
+def similarity_thresholds(trainer: Trainer) -> float | torch.Tensor:
+    """The similarity loss's epsilon on the paper's sum over frames: one value, or one per joint
+    ``(J - 1,)`` scaled by each joint's spread in the training poses (``similarity_scale``)."""
+    cfg = trainer.config.train
+    epsilon = cfg.similarity_epsilon * trainer.protocol.predicted_frames
+    if cfg.similarity_scale == "uniform":
+        return epsilon
+    spread = torch.linalg.vector_norm(trainer.predictor.stats["pose_std"].view(-1, 3), dim=-1)
+    return epsilon * spread / spread.mean()
 
 
 def vae_steps(trainer: Trainer) -> int:
@@ -343,10 +382,11 @@ def train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoco
                               "or choose another --out")
     elif config is None:
         raise ValueError("a new run needs a config")
-    train_windows = make_windows(archive, protocol, "train", config.split)
-    val_windows = make_windows(archive, protocol, "val", config.split)
-    if not resume:
-        trainer = build_trainer(config, protocol, archive, train_windows)
+    else:
+        trainer = build_trainer(config, protocol, archive,
+                                make_windows(archive, protocol, "train", config.split))
+    train_windows = trainer.train_windows
+    val_windows = make_windows(archive, protocol, "val", trainer.config.split)
     cfg = trainer.config.train
     cfg.steps = cfg.steps if steps is None else steps
     cfg.minutes = cfg.minutes if minutes is None else minutes
