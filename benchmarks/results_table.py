@@ -3,8 +3,10 @@
     python benchmarks/results_table.py [--pose] NAME=REPORT.json [NAME=REPORT.json ...]
 
 Columns follow the DMMGAN paper: Table 2 (the default) has APD, then pose and trajectory for
-ADE, FDE, MMADE and MMFDE; Table 1 (`--pose`) has the pose columns only. A method with one
-sample (N = 1) has no APD or multimodal figures ("–").
+ADE, FDE, MMADE and MMFDE; Table 1 (`--pose`) has the pose columns only. Both end with the
+realism columns of docs/EVALUATION.md: limb stretch and the implausible share at 1 s and 2 s
+(in %), and the effective number of samples. "n/a": not applicable to a method with one sample
+(N = 1: APD, the multimodal figures, eff. N); "–": not in the report (e.g. `--no-realism`).
 """
 
 from __future__ import annotations
@@ -16,11 +18,26 @@ FULL = [("apd", "APD"), ("ade", "ADE pose"), ("ade_hip", "ADE traj"), ("fde", "F
         ("fde_hip", "FDE traj"), ("mmade", "MMADE pose"), ("mmade_hip", "MMADE traj"),
         ("mmfde", "MMFDE pose"), ("mmfde_hip", "MMFDE traj")]
 POSE = [("apd", "APD"), ("ade", "ADE"), ("fde", "FDE"), ("mmade", "MMADE"), ("mmfde", "MMFDE")]
+REALISM = [("limb_stretch", "stretch"), ("implausible@1s", "impl@1s"), ("implausible@2s", "impl@2s"),
+           ("effective_samples", "eff. N")]
+PERCENT = {"limb_stretch", "implausible@1s", "implausible@2s"}
+# Not per window, so not in a report's "not_applicable": it needs N > 1.
+NEEDS_SAMPLES = {"effective_samples"}
+
+
+def cell(report: dict, key: str) -> str:
+    metrics = report["metrics"]
+    if key in metrics:
+        if key in PERCENT:
+            return f"{100 * metrics[key]:.1f}%"
+        return f"{metrics[key]:.2f}" if key in NEEDS_SAMPLES else f"{metrics[key]:.3f}"
+    if key in report.get("not_applicable", ()) or (key in NEEDS_SAMPLES and report["num_samples"] == 1):
+        return "n/a"
+    return "–"
 
 
 def row(name: str, report: dict, columns: list[tuple[str, str]]) -> str:
-    metrics = report["metrics"]
-    cells = [f"{metrics[key]:.3f}" if key in metrics else "–" for key, _ in columns]
+    cells = [cell(report, key) for key, _ in columns]
     return f"| {name} | {report['num_samples']} | " + " | ".join(cells) + " |"
 
 
@@ -29,7 +46,7 @@ def main() -> None:
     parser.add_argument("--pose", action="store_true", help="Table 1: pose columns only")
     parser.add_argument("reports", nargs="+", metavar="NAME=REPORT.json")
     args = parser.parse_args()
-    columns = POSE if args.pose else FULL
+    columns = (POSE if args.pose else FULL) + REALISM
     print("| method | N | " + " | ".join(title for _, title in columns) + " |")
     print("|---|---|" + "---|" * len(columns))
     for argument in args.reports:

@@ -11,9 +11,10 @@ import pytest
 from dmmgan import metrics
 from dmmgan.baselines import constant_velocity, make_baseline, zero_velocity
 from dmmgan.cli import main
-from dmmgan.evaluate import MAIN_METRICS, evaluate
+from dmmgan.evaluate import MAIN_METRICS, evaluate, format_table, hip_joints, realism_reference
 from dmmgan.protocols import PROTOCOLS, Protocol
 from dmmgan.representation import pose_vectors
+from dmmgan.skeleton import H36M_17, Skeleton
 from dmmgan.windows import WindowSet, make_windows
 
 # 2 observed and 3 predicted frames at 2 FPS, so that horizons 0.5 s, 1 s and 1.5 s are the
@@ -27,11 +28,15 @@ TINY = Protocol(name="tiny", source_fps=2.0, frame_step=1, observed_frames=2, pr
 REST = np.array([[0.0, 0.0, 1.0], [0.1, 0.0, 1.0], [0.0, 0.2, 1.3]])
 VELOCITY = np.array([[0.03, 0.04, 0.0], [0.03, 0.34, 0.0], [0.03, 0.04, 0.4]])
 LINE = (REST + np.arange(5)[:, None, None] * VELOCITY).astype(np.float32)  # (5, 3, 3)
+# Both joints hang from the hip: bones (1, 0) and (2, 0), and they count as the hips.
+TINY_SKELETON = Skeleton(name="tiny-3", joint_names=("Hip", "LHip", "RHip"), parents=(-1, 0, 0),
+                         symmetry=((1, 2),))
 
 
-def _windows(*motions: np.ndarray, keys: list[str]) -> WindowSet:
+def _windows(*motions: np.ndarray, keys: list[str], skeleton: Skeleton | None = None) -> WindowSet:
     return WindowSet(protocol=TINY, buffer=np.concatenate(motions),
-                     offsets=np.arange(len(motions)) * 5, keys=keys, starts=np.zeros(len(motions), int))
+                     offsets=np.arange(len(motions)) * 5, keys=keys, starts=np.zeros(len(motions), int),
+                     skeleton=skeleton)
 
 
 def _predictor(name: str):
@@ -66,14 +71,17 @@ def test_zero_velocity_by_hand() -> None:
     # Future frames k = 1, 2, 3 after the last observed one: pose distance 0.5 k, hip 0.05 k.
     # ADE = 0.5 * 2 = 1, FDE = 1.5; ade_hip = 0.05 * 2 = 0.1, fde_hip = 0.15.
     # Horizons: de@0.5s/1s/1.5s = 0.5, 1, 1.5; per-joint mpjpe = (0.3 k + 0.4 k) / 2 = 0.35 k.
+    # The two samples are equal, so the first always has the best ADE: one effective sample.
+    # The windows have no skeleton, so there are no limb figures.
     report = evaluate(_predictor("zero-velocity"), _windows(LINE, keys=["S9/Walking 1"]),
                       progress=False)
     expected = {"apd": 0.0, "ade": 1.0, "fde": 1.5, "mmade": 1.0, "mmfde": 1.5, "ade_hip": 0.1,
                 "fde_hip": 0.15, "mmade_hip": 0.1, "mmfde_hip": 0.15, "ade_hip_best": 0.1,
                 "fde_hip_best": 0.15, "de@0.5s": 0.5, "de@1s": 1.0, "de@1.5s": 1.5,
-                "mpjpe@0.5s": 0.35, "mpjpe@1s": 0.7, "mpjpe@1.5s": 1.05}
+                "mpjpe@0.5s": 0.35, "mpjpe@1s": 0.7, "mpjpe@1.5s": 1.05, "effective_samples": 1.0}
     assert report["metrics"] == pytest.approx(expected, abs=1e-5)
     assert list(report["metrics"])[:len(MAIN_METRICS)] == list(MAIN_METRICS)
+    assert report["useful_samples"] == [1.0, 0.0]
 
 
 def test_multimodal_ground_truth_by_hand() -> None:
@@ -111,6 +119,91 @@ def test_batches_do_not_change_the_figures() -> None:
     assert batched["metrics"] == pytest.approx(whole["metrics"], abs=1e-7)
 
 
+def test_limb_figures_by_hand() -> None:
+    # Zero-velocity repeats the last observed pose: no stretch, no jitter.
+    windows = _windows(LINE, keys=["S9/Walking 1"], skeleton=TINY_SKELETON)
+    still = evaluate(_predictor("zero-velocity"), windows, progress=False)["metrics"]
+    assert still["limb_stretch"] == still["limb_jitter"] == 0.0
+    # Constant velocity follows the line, whose bones grow: at frame k, bone 1 is
+    # |(0.1, 0.3 k, 0)| and bone 2 |(0, 0.2, 0.3 + 0.4 k)|; the reference is frame k = 1.
+    frames = np.arange(1, 5)
+    lengths = np.stack([np.hypot(0.1, 0.3 * frames), np.hypot(0.2, 0.3 + 0.4 * frames)], -1)  # (4, 2)
+    reference, future = lengths[0], lengths[1:]
+    moving = evaluate(_predictor("constant-velocity"), windows, progress=False)["metrics"]
+    assert moving["limb_stretch"] == pytest.approx((np.abs(future - reference) / reference).mean(), rel=1e-5)
+    assert moving["limb_jitter"] == pytest.approx((np.abs(np.diff(lengths, axis=0)) / reference).mean(), rel=1e-5)
+
+
+def test_pose_realism_by_hand() -> None:
+    # The reference holds LINE's canonical pose at frame 1 (the last observed one) only. TINY's
+    # 1 s horizon is predicted frame 1 (LINE frame 3); 2 s is out of range (not reported).
+    # Zero-velocity predicts frame 1 again: distance 0 for both samples, so realism@1s = 0.
+    # The truth, LINE frame 3, is at some distance d: the cut is d, and 0 is not above it.
+    windows = _windows(LINE, keys=["S9/Walking 1"], skeleton=TINY_SKELETON)
+    canonical = lambda joints: metrics.canonical_poses(joints, left_hip=1, right_hip=2)
+    reference = canonical(LINE[1:2])
+    d = float(np.linalg.norm(canonical(LINE[3]) - reference[0]))
+    still = evaluate(_predictor("zero-velocity"), windows, progress=False, realism_reference=reference)
+    assert still["metrics"]["realism@1s"] == pytest.approx(0.0, abs=1e-5)
+    assert still["metrics"]["implausible@1s"] == 0.0
+    assert still["implausible_cut"] == {"1s": pytest.approx(d, abs=1e-5)}
+    assert "implausible@2s" not in still["metrics"] and "implausible_per_sample@2s" not in still
+    # Sample 1 raised by 1 m (both non-hip joints, along z, which canonicalising keeps): at
+    # sqrt 2 from the reference, above the cut d. Half the samples are implausible.
+    def one_raised(observed: np.ndarray) -> np.ndarray:
+        offset = np.zeros((2, 1, 3, 3), np.float32)  # (N, T, J, 3)
+        offset[1, :, 1:, 2] = 1.0
+        return zero_velocity(predicted_frames=3, num_samples=2)(observed) + offset
+
+    assert d < np.sqrt(2)
+    raised = evaluate(one_raised, windows, progress=False, realism_reference=reference)["metrics"]
+    assert raised["realism@1s"] == pytest.approx(np.sqrt(2) / 2, abs=1e-5)
+    assert raised["implausible@1s"] == 0.5
+
+
+def test_realism_needs_a_skeleton_and_hips() -> None:
+    with pytest.raises(ValueError, match="no skeleton"):
+        evaluate(_predictor("zero-velocity"), _windows(LINE, keys=["S9/Walking 1"]), progress=False,
+                 realism_reference=np.zeros((1, 6), np.float32))
+    with pytest.raises(ValueError, match=r"shape \(1, 48\); expected canonical poses \(R, 6\)"):
+        evaluate(_predictor("zero-velocity"), _windows(LINE, keys=["S9/Walking 1"], skeleton=TINY_SKELETON),
+                 progress=False, realism_reference=np.zeros((1, 48), np.float32))
+    assert hip_joints(H36M_17) == (4, 1)  # LHip, RHip
+    assert hip_joints(TINY_SKELETON) == (1, 2)
+    armless = Skeleton(name="chain", joint_names=("Hip", "A", "B"), parents=(-1, 0, 1))
+    with pytest.raises(ValueError, match="no left/right pair"):
+        hip_joints(armless)
+
+
+def test_one_sample_has_no_sample_shares_and_the_table_says_so() -> None:
+    windows = _windows(LINE, keys=["S9/Walking 1"], skeleton=TINY_SKELETON)
+    single = evaluate(make_baseline("zero-velocity", predicted_frames=3, num_samples=1), windows,
+                      progress=False)
+    assert "effective_samples" not in single["metrics"] and "useful_samples" not in single
+    assert single["not_applicable"] == ["apd", "mmade", "mmfde", "mmade_hip", "mmfde_hip"]
+    several = evaluate(_predictor("zero-velocity"), windows, progress=False)
+    header, _, single_row, several_row = format_table({"single": single, "several": several}).splitlines()
+    columns = header.split()
+    assert columns[-4:] == ["stretch", "impl@1s", "impl@2s", "eff.N"]
+    cells = dict(zip(columns, single_row.split()))
+    assert (cells["apd"], cells["stretch"], cells["impl@1s"], cells["eff.N"]) == ("n/a", "0.0%", "-", "n/a")
+    cells = dict(zip(columns, several_row.split()))
+    assert (cells["apd"], cells["stretch"], cells["impl@2s"], cells["eff.N"]) == ("0.000", "0.0%", "-", "1.00")
+
+
+def test_realism_reference_samples_training_windows() -> None:
+    windows = _windows(LINE, LINE + 1, LINE * 0.5, keys=["S1/A 1", "S1/B 1", "S1/C 1"],
+                       skeleton=TINY_SKELETON)
+    everything = realism_reference(windows)  # 3 windows of 5 frames, 6-D poses
+    assert everything.shape == (15, 6) and everything.dtype == np.float32
+    some = realism_reference(windows, max_poses=7, seed=1)
+    assert some.shape == (7, 6)
+    np.testing.assert_array_equal(some, realism_reference(windows, max_poses=7, seed=1))
+    # Each reference pose is one of the windows' frames, canonicalised.
+    frames = metrics.canonical_poses(windows.buffer, left_hip=1, right_hip=2)
+    assert all(np.abs(frames - pose).max(-1).min() < 1e-6 for pose in some)
+
+
 @pytest.mark.parametrize(
     "bad, message",
     [
@@ -146,11 +239,16 @@ def test_json_report(saved_run) -> None:
     assert report["method"] == "constant-velocity" and report["protocol"] == "dmmgan"
     assert report["num_windows"] == 660 and report["num_samples"] == 10
     horizons = [f"{name}@{seconds}s" for name in ("de", "mpjpe") for seconds in ("0.5", "1", "1.5", "2")]
-    assert set(report["metrics"]) == {*MAIN_METRICS, "ade_hip_best", "fde_hip_best", *horizons}
+    realism = [f"{name}@{seconds}s" for name in ("realism", "implausible") for seconds in ("1", "2")]
+    assert set(report["metrics"]) == {*MAIN_METRICS, "ade_hip_best", "fde_hip_best", *horizons,
+                                      "limb_stretch", "limb_jitter", *realism, "effective_samples"}
     assert set(report["per_action"]) == {"Crouching", "Mixed", "Sitting", "Waiting", "Walking", "Waving"}
     assert sum(action["num_windows"] for action in report["per_action"].values()) == 660
     for action in report["per_action"].values():
-        assert set(action) == {"num_windows", *report["metrics"]}
+        assert set(action) == {"num_windows", *report["metrics"]} - {"effective_samples"}
+    # Constant velocity's 10 samples are all the same future: the first always wins.
+    assert report["useful_samples"] == [1.0] + [0.0] * 9 and report["metrics"]["effective_samples"] == 1.0
+    assert len(report["implausible_per_sample@2s"]) == 10 and set(report["implausible_cut"]) == {"1s", "2s"}
     # At 10 FPS, 2 s is the last predicted frame: de@2s is the FDE.
     assert report["metrics"]["de@2s"] == pytest.approx(report["metrics"]["fde"], abs=1e-9)
 
@@ -185,6 +283,33 @@ def test_saved_predictions_recompute_the_report(saved_run) -> None:
     mmade = [metrics.multimodal_errors(pred_pose[w], pred_hip[w], true_pose[group], true_hip[group])["mmade"]
              for w, group in enumerate(groups)]
     assert np.mean(mmade) == pytest.approx(figures["mmade"], abs=1e-6)
+
+    # Realism, from the arrays and the training split.
+    bones = H36M_17.bones
+    stretch = metrics.limb_stretch(predicted, metrics.bone_lengths(observed[:, -1], bones), bones)
+    assert stretch.mean() == pytest.approx(figures["limb_stretch"], rel=1e-5)
+    reference = realism_reference(make_windows(load_archive("synthetic"), PROTOCOLS["dmmgan"], "train"))
+    assert reference.shape == (20_000, 48)
+    canonical = lambda joints: metrics.canonical_poses(joints, left_hip=4, right_hip=1)
+    for seconds, frame in (("1s", 9), ("2s", 19)):  # at 10 FPS
+        truth = metrics.nearest_distances(canonical(future[:, frame]), reference)  # (W,)
+        cut = np.percentile(truth, 95)
+        assert report["implausible_cut"][seconds] == pytest.approx(cut, rel=1e-6)
+        assert (truth > cut).mean() == pytest.approx(0.05, abs=1 / 660)
+        nearest = metrics.nearest_distances(canonical(predicted[:, :, frame]).reshape(-1, 48),
+                                            reference).reshape(660, 10)
+        assert nearest.mean() == pytest.approx(figures[f"realism@{seconds}"], rel=1e-5)
+        assert (nearest > cut).mean() == pytest.approx(figures[f"implausible@{seconds}"], abs=1e-9)
+    np.testing.assert_allclose(report["implausible_per_sample@2s"], (nearest > cut).mean(0))
+
+
+def test_no_realism_skips_the_nearest_pose_figures(tmp_path) -> None:
+    path = tmp_path / "report.json"
+    main(["evaluate", "--method", "zero-velocity", "--data", "synthetic", "--split", "val",
+          "--no-realism", "--json", str(path)])
+    report = json.loads(path.read_text())
+    assert not any(name.startswith(("realism", "implausible")) for name in [*report, *report["metrics"]])
+    assert report["metrics"]["limb_stretch"] == pytest.approx(0.0, abs=1e-6)
 
 
 # --- the calibration on the real file ----------------------------------------------------------------

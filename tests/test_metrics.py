@@ -9,13 +9,22 @@ from dmmgan.metrics import (
     _pairwise_frame_distances,
     ade,
     apd,
+    best_sample_shares,
+    bone_lengths,
+    canonical_poses,
+    effective_samples,
     fde,
     frame_distances,
     hip_errors,
     horizon_errors,
+    implausible_share,
+    limb_jitter,
+    limb_stretch,
     multimodal_errors,
     multimodal_groups,
+    nearest_distances,
 )
+from dmmgan.skeleton import H36M_17
 
 
 def test_frame_distances() -> None:
@@ -172,3 +181,135 @@ def test_pairwise_frame_distances_match_a_direct_norm() -> None:
     result = _pairwise_frame_distances(a, b)
     assert result.shape == (10, 7, 20)
     np.testing.assert_allclose(result, direct, atol=1e-5)
+
+
+# --- realism -----------------------------------------------------------------------------------------
+
+# A chain of three joints: root at 0, joint 1 at (1, 0, 0), joint 2 at (1, 2, 0).
+# Bones (1, 0) of length 1 and (2, 1) of length 2.
+CHAIN = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 2.0, 0.0]])
+CHAIN_BONES = ((1, 0), (2, 1))
+
+
+def test_bone_lengths_by_hand() -> None:
+    assert bone_lengths(CHAIN, CHAIN_BONES).tolist() == [1.0, 2.0]
+    assert bone_lengths(np.stack([CHAIN, 2 * CHAIN]), CHAIN_BONES).tolist() == [[1.0, 2.0], [2.0, 4.0]]
+
+
+def test_a_constant_pose_has_no_stretch_nor_jitter() -> None:
+    pred = np.broadcast_to(CHAIN, (2, 3, 4, 3, 3)) + np.array([5.0, -1.0, 0.5])  # (W, N, T, J, 3)
+    reference = np.array([[1.0, 2.0], [1.0, 2.0]])
+    assert limb_stretch(pred, reference, CHAIN_BONES).tolist() == [0.0, 0.0]
+    assert limb_jitter(pred, reference, CHAIN_BONES).tolist() == [0.0, 0.0]
+
+
+def test_one_limb_stretched_by_ten_percent_in_one_frame() -> None:
+    # Window 0, N = 1, T = 4 frames, E = 2 bones: bone (2, 1) is 2.2 long in frame 1 only.
+    #   stretch: |2.2 - 2| / 2 = 0.1 once among 4 x 2 terms -> 0.1 / 8 = 0.0125
+    #   jitter: frame 1 changes by +0.2 and frame 2 by -0.2 (0.1 each, relative) -> 0.2 / 8 = 0.025
+    # Window 1: the same stretch in the last frame: stretch 0.0125, jitter 0.1 / 8 = 0.0125.
+    pred = np.tile(CHAIN, (2, 1, 4, 1, 1))  # (W=2, N=1, T=4, J=3, 3)
+    pred[0, 0, 1, 2] = [1.0, 2.2, 0.0]
+    pred[1, 0, 3, 2] = [1.0, 2.2, 0.0]
+    reference = np.array([[1.0, 2.0], [1.0, 2.0]])
+    np.testing.assert_allclose(limb_stretch(pred, reference, CHAIN_BONES), [0.0125, 0.0125], atol=1e-7)
+    np.testing.assert_allclose(limb_jitter(pred, reference, CHAIN_BONES), [0.025, 0.0125], atol=1e-7)
+
+
+def test_jitter_starts_from_the_reference() -> None:
+    # The whole future 10% longer than at the last observed frame: a jump of 0.1 in frame 0
+    # (one of T = 4 frames) and no change after -> jitter 0.1 / 4; stretch 0.1.
+    pred = np.tile(1.1 * CHAIN, (1, 1, 4, 1, 1))
+    reference = np.array([[1.0, 2.0]])
+    np.testing.assert_allclose(limb_stretch(pred, reference, CHAIN_BONES), [0.1], atol=1e-7)
+    np.testing.assert_allclose(limb_jitter(pred, reference, CHAIN_BONES), [0.025], atol=1e-7)
+
+
+def _turned(joints: np.ndarray, angle: float) -> np.ndarray:
+    cos, sin = np.cos(angle), np.sin(angle)
+    return joints @ np.array([[cos, sin, 0.0], [-sin, cos, 0.0], [0.0, 0.0, 1.0]])
+
+
+LEFT_HIP, RIGHT_HIP = 4, 1  # H36M_17's LHip and RHip
+
+
+def test_canonical_poses_ignore_where_the_body_stands_and_faces() -> None:
+    joints = np.random.default_rng(5).normal(scale=0.3, size=(6, 17, 3))
+    canonical = canonical_poses(joints, left_hip=LEFT_HIP, right_hip=RIGHT_HIP)
+    assert canonical.shape == (6, 48)
+    for angle, shift in ((0.7, [1.0, -2.0, 0.3]), (-2.5, [0.0, 0.0, 0.0]), (np.pi, [-4.0, 3.0, -1.0])):
+        moved = canonical_poses(_turned(joints, angle) + shift, left_hip=LEFT_HIP, right_hip=RIGHT_HIP)
+        np.testing.assert_allclose(moved, canonical, atol=1e-9)
+    # The hips' left -> right axis lies along +x on the floor; heights are kept.
+    pose = canonical.reshape(6, 16, 3)
+    across = pose[:, RIGHT_HIP - 1] - pose[:, LEFT_HIP - 1]
+    np.testing.assert_allclose(across[:, 1], 0.0, atol=1e-9)
+    assert (across[:, 0] > 0).all()
+    np.testing.assert_allclose(pose[..., 2], (joints[:, 1:] - joints[:, :1])[..., 2])
+
+
+def test_a_tilted_pose_is_not_canonicalised_away() -> None:
+    # Only turns about the vertical are removed: tilting the body changes its canonical pose.
+    joints = np.random.default_rng(6).normal(scale=0.3, size=(17, 3))
+    tilt = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(0.5), -np.sin(0.5)], [0.0, np.sin(0.5), np.cos(0.5)]])
+    canonical = canonical_poses(joints, left_hip=LEFT_HIP, right_hip=RIGHT_HIP)
+    assert np.abs(canonical_poses(joints @ tilt, left_hip=LEFT_HIP, right_hip=RIGHT_HIP) - canonical).max() > 0.05
+
+
+def test_nearest_distances_match_a_brute_force_loop() -> None:
+    rng = np.random.default_rng(7)
+    queries = rng.normal(scale=0.3, size=(150, 48)) + 0.2
+    reference = rng.normal(scale=0.3, size=(90, 48))
+    reference[:5] = queries[:5] + 0.01  # a few near matches
+    expected = [min(np.linalg.norm(query - row) for row in reference) for query in queries]
+    for chunk in (1, 64, 1000):
+        result = nearest_distances(queries, reference, chunk=chunk)
+        assert result.shape == (150,)
+        np.testing.assert_allclose(result, expected, atol=1e-5)
+    assert nearest_distances(queries[:0], reference).shape == (0,)
+
+
+def test_a_random_body_is_implausible_beside_real_poses(sequences_for) -> None:
+    # Real-looking motion: a rest pose with a few centimetres of smooth wiggle. The reference
+    # holds one sequence's poses; the "ground truth" is another sequence's, turned and moved.
+    motion = sequences_for(H36M_17, lengths={"S1/Walking 1": 400, "S9/Walking 1": 200})
+    canonical = lambda joints: canonical_poses(joints, left_hip=LEFT_HIP, right_hip=RIGHT_HIP)
+    reference = canonical(motion["S1/Walking 1"])
+    truth = canonical(_turned(motion["S9/Walking 1"], 1.0) + [3.0, 1.0, 0.0])
+    true_distances = nearest_distances(truth, reference)
+    cut = float(np.percentile(true_distances, 95))
+    assert cut < 0.2
+    np.testing.assert_allclose(implausible_share(true_distances[None], cut), [0.05], atol=0.006)
+    # Gaussian joints (0.3 m spread) around a hip: no body at all.
+    noise = np.random.default_rng(8).normal(scale=0.3, size=(4, 10, 17, 3))  # (W, N, J, 3)
+    noise_distances = nearest_distances(canonical(noise).reshape(40, 48), reference).reshape(4, 10)
+    assert noise_distances.min() > 3 * cut
+    assert implausible_share(noise_distances, cut).tolist() == [1.0] * 4
+
+
+def test_implausible_share_by_hand() -> None:
+    distances = np.array([[0.1, 0.3, 0.5, 0.2], [0.0, 0.0, 0.0, 0.0]])
+    assert implausible_share(distances, 0.25).tolist() == [0.5, 0.0]
+    assert implausible_share(distances, 0.2).tolist() == [0.5, 0.0]  # strictly farther
+
+
+def test_best_sample_shares_and_effective_samples_by_hand() -> None:
+    # W = 4 windows, N = 3 samples, T = 2. Best ADE by sample: 0, 0, 2 and a tie of 1 and 2
+    # (argmin: 1) -> shares [2, 1, 1] / 4. Effective: exp(-(0.5 ln 0.5 + 2 * 0.25 ln 0.25))
+    # = exp(1.5 ln 2) = 2 sqrt 2.
+    distances = np.array([
+        [[0.1, 0.1], [0.5, 0.5], [0.9, 0.9]],
+        [[0.2, 0.0], [0.3, 0.3], [0.2, 0.2]],
+        [[1.0, 1.0], [1.0, 1.0], [0.0, 1.0]],
+        [[0.4, 0.4], [0.1, 0.3], [0.3, 0.1]],
+    ])
+    shares = best_sample_shares(distances)
+    assert shares.tolist() == [0.5, 0.25, 0.25] and shares.sum() == 1.0
+    assert effective_samples(shares) == pytest.approx(2 * np.sqrt(2))
+
+
+def test_effective_samples_of_one_winner_and_of_equal_winners() -> None:
+    assert effective_samples(np.array([0.0, 1.0, 0.0, 0.0])) == pytest.approx(1.0)
+    assert effective_samples(np.full(10, 0.1)) == pytest.approx(10.0)
+    distances = np.random.default_rng(9).uniform(size=(50, 7, 3))
+    assert best_sample_shares(distances).sum() == pytest.approx(1.0)

@@ -7,11 +7,13 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from dmmgan.checkpoint import CheckpointError
 from dmmgan.config import VARIANTS
-from dmmgan.data import DataError, load_archive
+from dmmgan.data import DataError, MotionArchive, load_archive
 from dmmgan.methods import METHODS
-from dmmgan.protocols import PROTOCOLS, get_protocol
+from dmmgan.protocols import PROTOCOLS, Protocol, get_protocol
 from dmmgan.windows import SPLITS, make_windows
 
 
@@ -34,6 +36,21 @@ def _data_info(args: argparse.Namespace) -> None:
                 counts.append(f"{split} 0")
         print(f"windows:   {protocol.name} ({protocol.fps:g} FPS, {protocol.observed_frames}->"
               f"{protocol.predicted_frames}, N={protocol.num_samples}): {'; '.join(counts)}")
+
+
+def _realism_reference(archive: MotionArchive, protocol: Protocol,
+                       args: argparse.Namespace) -> np.ndarray | None:
+    """Canonical poses ``(R, D)`` of the archive's training split, or ``None`` with
+    ``--no-realism``."""
+    from dmmgan.evaluate import realism_reference
+
+    if args.no_realism:
+        return None
+    try:
+        return realism_reference(make_windows(archive, protocol, "train"))
+    except DataError as error:
+        raise DataError(f"{error}. The realism metrics compare with training poses; pass "
+                        "--no-realism to skip them") from error
 
 
 def _evaluate(args: argparse.Namespace) -> None:
@@ -65,7 +82,8 @@ def _evaluate(args: argparse.Namespace) -> None:
         name = args.method
     windows = make_windows(archive, protocol, args.split)
     report = evaluate(predict, windows, save_predictions=args.save_predictions,
-                      batch_size=args.batch_size)
+                      batch_size=args.batch_size,
+                      realism_reference=_realism_reference(archive, protocol, args))
     report = {"method": name, "data": archive.source, "split": args.split, **report}
     print(format_table({name: report}))
     extras = {key: value for key, value in report["metrics"].items() if "@" in key}
@@ -119,7 +137,9 @@ def _demo(args: argparse.Namespace) -> None:
                for name in ("zero-velocity", "constant-velocity")}
     predictor = Predictor.from_checkpoint(best)
     methods["dmmgan"] = predictor.predict_numpy
-    results = {name: evaluate(predict, windows, progress=False) for name, predict in methods.items()}
+    reference = _realism_reference(archive, protocol, args)
+    results = {name: evaluate(predict, windows, progress=False, realism_reference=reference)
+               for name, predict in methods.items()}
     print(format_table(results))
     (out / "results.json").write_text(json.dumps(results, indent=2))
 
@@ -207,6 +227,8 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--batch-size", type=int, default=64)
     evaluate.add_argument("--seed", type=int, default=0,
                           help="seeds the random draws of a stochastic method (DLow)")
+    evaluate.add_argument("--no-realism", action="store_true",
+                          help="skip the pose realism metrics (which need the training split)")
     evaluate.set_defaults(run=_evaluate)
 
     train = commands.add_parser("train", help="train DMMGAN (or an ablation), or a baseline")
@@ -228,6 +250,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", default="runs/demo")
     demo.add_argument("--minutes", type=float, default=4.0)
     demo.add_argument("--steps", type=int, default=1500)
+    demo.add_argument("--no-realism", action="store_true",
+                      help="skip the pose realism metrics (which need the training split)")
     demo.set_defaults(run=_demo)
 
     export = commands.add_parser("export", help="export a checkpoint's generator for deployment")

@@ -10,9 +10,15 @@ Inputs are NumPy arrays in metres:
 
 Distances are L2 norms of the whole per-frame vector (48-D for pose, 3-D for the hip), not
 per-joint means. Every function returns one value per window; the reported figure is the mean.
+
+The realism metrics take global joints instead: ``pred_joints (W, N, T, J, 3)``, with
+``bones`` the skeleton's ``(child, parent)`` pairs (E of them), and canonical poses
+(:func:`canonical_poses`) compared with a reference of training poses.
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -138,3 +144,97 @@ def _pairwise_frame_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     b_frames = torch.from_numpy(np.ascontiguousarray(b - centre, dtype=np.float32)).transpose(0, 1)
     distances = torch.cdist(a_frames, b_frames, compute_mode="use_mm_for_euclid_dist")  # (T, N, M)
     return distances.permute(1, 2, 0).numpy()
+
+
+# --- realism ---------------------------------------------------------------------------------------
+
+
+def bone_lengths(joints: np.ndarray, bones: Sequence[tuple[int, int]]) -> np.ndarray:
+    """Lengths ``(..., E)`` of the ``bones`` (``(child, parent)`` pairs) of ``joints (..., J, 3)``."""
+    children, parents = np.asarray(bones).T
+    # np.take on (M, J, 3) is several times faster than fancy indexing joints[..., children, :].
+    flat = joints.reshape(-1, *joints.shape[-2:])
+    vectors = np.take(flat, children, axis=1) - np.take(flat, parents, axis=1)  # (M, E, 3)
+    return _norm(vectors).reshape(*joints.shape[:-2], len(children))
+
+
+def limb_stretch(pred_joints: np.ndarray, reference_lengths: np.ndarray,
+                 bones: Sequence[tuple[int, int]]) -> np.ndarray:
+    """Limb stretch ``(W,)``: the mean over samples, frames and bones of
+    ``|length - reference| / reference``.
+
+    ``pred_joints (W, N, T, J, 3)``; ``reference_lengths (W, E)`` (positive), each bone's
+    length at the window's last observed frame.
+    """
+    lengths = bone_lengths(pred_joints, bones)  # (W, N, T, E)
+    reference = reference_lengths[:, None, None, :]
+    return (np.abs(lengths - reference) / reference).mean((1, 2, 3))
+
+
+def limb_jitter(pred_joints: np.ndarray, reference_lengths: np.ndarray,
+                bones: Sequence[tuple[int, int]]) -> np.ndarray:
+    """Limb jitter ``(W,)``: the mean over samples, frames and bones of
+    ``|length_t - length_(t-1)| / reference``, where frame ``-1`` is the last observed one (whose
+    lengths are the reference). Shapes as in :func:`limb_stretch`.
+    """
+    lengths = bone_lengths(pred_joints, bones)  # (W, N, T, E)
+    reference = np.broadcast_to(reference_lengths[:, None, None, :], (*lengths.shape[:2], 1,
+                                                                      lengths.shape[-1]))
+    previous = np.concatenate([reference, lengths[:, :, :-1]], axis=2)
+    return (np.abs(lengths - previous) / reference).mean((1, 2, 3))
+
+
+def canonical_poses(joints: np.ndarray, *, left_hip: int, right_hip: int) -> np.ndarray:
+    """Poses ``(..., 3 (J - 1))`` of ``joints (..., J, 3)`` that ignore where the body stands
+    and which way it faces: relative to the root (joint 0), turned about the vertical z axis so
+    that the floor projection of the ``left_hip -> right_hip`` axis points along +x, then
+    flattened without the root.
+
+    >>> joints = np.array([[5.0, 0, 1], [5, 0.1, 1], [5, -0.1, 1]])  # left -> right along -y
+    >>> np.allclose(canonical_poses(joints, left_hip=1, right_hip=2), [-0.1, 0, 0, 0.1, 0, 0])
+    True
+    """
+    relative = joints[..., 1:, :] - joints[..., :1, :]  # (..., J - 1, 3)
+    across = joints[..., right_hip, :] - joints[..., left_hip, :]  # (..., 3)
+    angle = np.arctan2(across[..., 1], across[..., 0])[..., None]  # (..., 1)
+    cos, sin = np.cos(angle), np.sin(angle)
+    x, y = relative[..., 0], relative[..., 1]
+    turned = np.stack([cos * x + sin * y, cos * y - sin * x, relative[..., 2]], axis=-1)
+    return turned.reshape(*turned.shape[:-2], -1)
+
+
+def nearest_distances(queries: np.ndarray, reference: np.ndarray, *, chunk: int = 2048) -> np.ndarray:
+    """L2 distance ``(M,)`` from each row of ``queries (M, D)`` to its nearest row of
+    ``reference (R, D)``, ``chunk`` queries at a time (memory ``chunk * R`` floats)."""
+    # float32 matrix products; centring both on the reference's mean keeps their rounding to
+    # about 1e-6 m at the distances of interest (centimetres and more).
+    centre = reference.mean(0, keepdims=True)
+    rows = torch.from_numpy(np.ascontiguousarray(reference - centre, dtype=np.float32))
+    flat = torch.from_numpy(np.ascontiguousarray(queries - centre, dtype=np.float32))
+    nearest = [torch.cdist(part, rows, compute_mode="use_mm_for_euclid_dist").amin(1)
+               for part in flat.split(chunk)]
+    return torch.cat(nearest).numpy() if nearest else np.zeros(0, np.float32)
+
+
+def implausible_share(distances: np.ndarray, cut: float) -> np.ndarray:
+    """The fraction ``(W,)`` of each window's samples whose nearest-reference distance
+    ``distances (W, N)`` (:func:`nearest_distances`) is above ``cut``."""
+    return (distances > cut).mean(-1)
+
+
+def best_sample_shares(pose_distances: np.ndarray) -> np.ndarray:
+    """The share ``(N,)`` of windows in which each sample has the best pose ADE, from per-frame
+    pose distances ``(W, N, T)`` (:func:`frame_distances`); a tie goes to the first sample."""
+    best = pose_distances.mean(-1).argmin(-1)
+    return np.bincount(best, minlength=pose_distances.shape[1]) / len(pose_distances)
+
+
+def effective_samples(shares: np.ndarray) -> float:
+    """``exp`` of the entropy of ``shares (N,)`` (:func:`best_sample_shares`): 1 when one sample
+    always wins, N when all win equally often.
+
+    >>> round(effective_samples(np.array([0.5, 0.5, 0.0])), 6)
+    2.0
+    """
+    shares = shares[shares > 0]
+    return float(np.exp(-(shares * np.log(shares)).sum()))

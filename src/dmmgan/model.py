@@ -231,7 +231,7 @@ class BodyProjection(nn.Module):
     def bones(self, pose: Tensor) -> Tensor:
         """Normalised ``pose (..., P)`` -> bone vectors in metres ``(..., J-1, 3)``."""
         joints = (pose * self.std + self.mean).unflatten(-1, (-1, 3))
-        return self.to_bones @ joints
+        return _along_joints(joints, self.to_bones)
 
     def lengths(self, pose: Tensor) -> Tensor:
         """Normalised observed ``pose (B, T_obs, P)`` -> mean bone lengths ``(B, J-1)``, metres."""
@@ -241,8 +241,15 @@ class BodyProjection(nn.Module):
         """Normalised ``pose (M, P)``, ``lengths (M, J-1)`` -> normalised ``(M, P)``."""
         bones = self.bones(pose)
         direction = bones / torch.linalg.vector_norm(bones, dim=-1, keepdim=True).clamp_min(1e-6)
-        joints = self.to_joints @ (direction * lengths[..., None])
+        joints = _along_joints(direction * lengths[..., None], self.to_joints)
         return (joints.flatten(-2) - self.mean) / self.std
+
+
+def _along_joints(vectors: Tensor, matrix: Tensor) -> Tensor:
+    """``matrix @ x`` for ``vectors x (..., J', 3)`` and ``matrix (J', J')``. As an einsum it
+    is one matrix product over all rows; a broadcast ``@`` runs one tiny product per row and
+    was 10 times slower (forward and backward, 640 rows, one CPU thread)."""
+    return torch.einsum("ij,...jk->...ik", matrix, vectors)
 
 
 class PoseGenerator(nn.Module):

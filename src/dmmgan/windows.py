@@ -16,6 +16,7 @@ import numpy as np
 
 from dmmgan.data import DataError, MotionArchive, parse_key
 from dmmgan.protocols import Protocol
+from dmmgan.skeleton import Skeleton
 
 TRAIN_SUBJECTS = ("S1", "S5", "S6", "S7", "S8")
 TEST_SUBJECTS = ("S9", "S11")
@@ -49,7 +50,8 @@ class WindowSet:
 
     ``buffer`` is ``(F, J, 3)``: every (subsampled) sequence end to end. Window ``i`` is
     ``buffer[offsets[i] : offsets[i] + window_frames]``. ``keys[i]`` and ``starts[i]`` give its
-    sequence and its first frame in the source (50 Hz) sequence.
+    sequence and its first frame in the source (50 Hz) sequence. ``skeleton`` is the archive's
+    (:func:`make_windows` sets it); the realism metrics of evaluation need it.
     """
 
     protocol: Protocol
@@ -58,6 +60,7 @@ class WindowSet:
     keys: list[str]
     starts: np.ndarray
     skipped: list[str] = field(default_factory=list)
+    skeleton: Skeleton | None = None
 
     def __len__(self) -> int:
         return len(self.offsets)
@@ -135,4 +138,5 @@ def make_windows(archive: MotionArchive, protocol: Protocol, split: str,
         keys=keys,
         starts=np.concatenate(starts),
         skipped=skipped,
+        skeleton=archive.skeleton,
     )
