@@ -206,13 +206,35 @@ def test_dmmgan_step_uses_the_multimodal_term_and_keeps_bone_lengths(synthetic_a
     config = RunConfig.from_dict({"train": {"batch_size": 8, "multimodal_pool": 2000}})
     trainer = build_trainer(config, protocol, synthetic_archive, windows)
     values = dmmgan_step(trainer, make_batch(trainer, windows))
-    assert {"best", "multimodal", "similarity", "bone", "adversarial"} <= set(values)
+    assert {"best", "multimodal", "prior", "similarity", "bone", "adversarial"} <= set(values)
     assert all(np.isfinite(value) for value in values.values())
     assert values["bone"] < 1e-8  # lengths are correct by construction
-    paper = RunConfig.from_dict({"train": {"batch_size": 8, "multimodal_weight": 0.0,
+    paper = RunConfig.from_dict({"train": {"batch_size": 8, "multimodal_weight": 0.0, "pose_prior_weight": 0.0,
                                            "pose_loss": "paper", "similarity_scale": "uniform"},
                                  "model": {"bone_lengths": "free"}})
     trainer = build_trainer(paper, protocol, synthetic_archive, windows)
     assert trainer.pool is None
     values = dmmgan_step(trainer, make_batch(trainer, windows))
     assert "multimodal" not in values and values["bone"] > 0
+
+
+def test_pose_prior_costs_nothing_for_real_poses_and_pulls_broken_ones(synthetic_archive):
+    from dmmgan.metrics import canonical_poses
+    from dmmgan.pose_prior import PosePrior, canonical_pose_tensor
+    from dmmgan.windows import make_windows
+
+    windows = make_windows(synthetic_archive, get_protocol("dmmgan"), "train")
+    prior = PosePrior.build(windows, size=3000)
+    assert prior.bank.shape == (3000, 48) and prior.margin > 0
+    joints = windows.gather(np.arange(0, len(windows), 997))[:, -1]  # (M, J, 3) real poses
+    np.testing.assert_allclose(
+        canonical_pose_tensor(torch.from_numpy(joints[:, 1:] - joints[:, :1]), left_hip=3, right_hip=0),
+        canonical_poses(joints, left_hip=4, right_hip=1), atol=1e-5)
+    real = torch.from_numpy((joints[:, 1:] - joints[:, :1]).reshape(len(joints), -1))
+    assert prior.loss(real).item() < 0.01 * prior.margin ** 2
+    broken = (real + 0.3 * torch.randn(real.shape, generator=torch.Generator().manual_seed(0))).requires_grad_(True)
+    loss = prior.loss(broken)
+    assert loss.item() > 0.01
+    loss.backward()
+    with torch.no_grad():  # a small step down the gradient makes the bodies more plausible
+        assert prior.loss(broken - 0.5 * broken.grad / broken.grad.norm() * len(broken) ** 0.5 * 0.1) < loss

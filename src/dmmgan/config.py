@@ -104,6 +104,11 @@ class TrainConfig:
     multimodal_threshold: float = 0.5
     multimodal_futures: int = 4
     multimodal_pool: int = 30_000
+    # Pose prior (dmmgan.pose_prior): generated poses at four evenly spaced future frames
+    # farther from their nearest pose of a bank of pose_prior_poses training poses than the
+    # spread of real poses pay the squared excess (metres), times pose_prior_weight.
+    pose_prior_weight: float = 2.0
+    pose_prior_poses: int = 10_000
     # Rotating each training window about the vertical axis by a random angle.
     augment_rotation: bool = False
     log_every: int = 50
@@ -127,11 +132,11 @@ class TrainConfig:
                               f"{', '.join(SIMILARITY_SCALES)}")
         if self.pose_loss not in POSE_LOSSES:
             raise ConfigError(f"unknown pose_loss {self.pose_loss!r}; valid: {', '.join(POSE_LOSSES)}")
-        for name in ("multimodal_weight", "multimodal_threshold"):
+        for name in ("multimodal_weight", "multimodal_threshold", "pose_prior_weight"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"train.{name} must be >= 0, got {getattr(self, name)}")
         for name in ("steps", "batch_size", "log_every", "validate_every", "checkpoint_every",
-                     "critic_samples", "multimodal_futures", "multimodal_pool"):
+                     "critic_samples", "multimodal_futures", "multimodal_pool", "pose_prior_poses"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"train.{name} must be >= 1, got {getattr(self, name)}")
         if self.minutes < 0:

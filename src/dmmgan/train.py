@@ -42,6 +42,7 @@ from dmmgan.evaluate import evaluate
 from dmmgan.methods import build_model
 from dmmgan.model import Critic
 from dmmgan.multimodal import MultimodalPool
+from dmmgan.pose_prior import PosePrior
 from dmmgan.predict import Predictor
 from dmmgan.protocols import Protocol
 from dmmgan.representation import Normalizer
@@ -98,12 +99,16 @@ class Trainer:
         self.predictor = Predictor(model=self.model, normalizer=self.normalizer,
                                    protocol=self.protocol, skeleton=self.archive.skeleton)
         cfg = self.config.train
-        # DMMGAN's pseudo ground truth, derived from the data and the seed (not saved).
-        self.pool = None
-        if cfg.method == "dmmgan" and cfg.multimodal_weight > 0:
+        # DMMGAN's pseudo ground truth and pose prior, derived from the data and the seed (not
+        # saved: a resumed run rebuilds them identically).
+        dmmgan = cfg.method == "dmmgan"
+        self.pool = self.prior = None
+        if dmmgan and cfg.multimodal_weight > 0:
             self.pool = MultimodalPool.build(
                 self.train_windows, self.predictor.encode, size=cfg.multimodal_pool,
                 threshold=cfg.multimodal_threshold, count=cfg.multimodal_futures, seed=cfg.seed)
+        if dmmgan and cfg.pose_prior_weight > 0:
+            self.prior = PosePrior.build(self.train_windows, size=cfg.pose_prior_poses)
 
 
 def _networks(config: RunConfig) -> tuple[torch.nn.Module, Critic | None,
@@ -273,6 +278,10 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
         terms["multimodal"] = losses.multimodal_loss(pose, futures, valid, distance=distance,
                                                      weights=weights)
         factors["multimodal"] = cfg.multimodal_weight
+    if trainer.prior is not None:
+        every = max(metres.shape[2] // 4, 1)  # four evenly spaced frames, the last one included
+        terms["prior"] = trainer.prior.loss(metres[:, :, every - 1::every])
+        factors["prior"] = cfg.pose_prior_weight
     if cfg.uses_similarity and trainer.state.step < cfg.similarity_fraction * cfg.steps:
         terms["similarity"] = losses.similarity_loss(
             metres.unflatten(-1, (-1, 3)), epsilon=similarity_thresholds(trainer),

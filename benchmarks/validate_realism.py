@@ -1,0 +1,50 @@
+"""Evaluate checkpoints on the validation split with the realism metrics (model choice, A/B runs).
+
+    .venv/bin/python benchmarks/validate_realism.py --data path/to/h36m.npz runs/a/best.pt runs/b/best.pt
+
+Prints one JSON line per checkpoint: its step and the main, realism and sample-share figures on
+the validation split (never the test split), with the training split as the realism reference.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import torch
+
+from dmmgan.checkpoint import load_checkpoint
+from dmmgan.config import RunConfig
+from dmmgan.data import load_archive
+from dmmgan.evaluate import evaluate, realism_reference
+from dmmgan.predict import Predictor
+from dmmgan.protocols import Protocol
+from dmmgan.windows import make_windows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", required=True)
+    parser.add_argument("checkpoints", nargs="+")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    archive = load_archive(args.data)
+    for path in args.checkpoints:
+        content = load_checkpoint(path)
+        protocol = Protocol.from_dict(content["protocol"])
+        split = RunConfig.from_resolved(content["config"]).split
+        reference = realism_reference(make_windows(archive, protocol, "train", split))
+        report = evaluate(Predictor.from_checkpoint(path).predict_numpy,
+                          make_windows(archive, protocol, "val", split), progress=False,
+                          realism_reference=reference)
+        keep = ("apd", "ade", "fde", "mmade", "mmfde", "ade_hip", "fde_hip", "limb_stretch",
+                "implausible@1s", "implausible@2s", "effective_samples")
+        print(json.dumps({"checkpoint": path, "step": content["state"]["step"],
+                          **{k: round(report["metrics"][k], 4) for k in keep if k in report["metrics"]},
+                          "useful_samples": [round(x, 3) for x in report.get("useful_samples", [])],
+                          "implausible_per_sample@2s": [round(x, 3) for x in
+                                                        report.get("implausible_per_sample@2s", [])]}))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,74 @@
+"""A pose prior for training: generated poses must lie near poses that people really take.
+
+Bone lengths correct by construction do not stop a generator from bending joints in ways no
+body can (a knee backwards, an arm through the chest). The prior is a bank of canonical poses
+of the training split (hip-relative, turned about the vertical so that the hips face one way,
+as the realism metric does, :func:`dmmgan.metrics.canonical_poses`). A generated pose farther
+from its nearest bank pose than ``margin`` is pulled towards it:
+
+``L = mean over poses of relu(d_nearest - margin)^2``
+
+``margin`` is the 95th percentile of the same distance for other training poses (held out of
+the bank), so real poses cost nothing and only outliers are penalised. It plays the role of
+GSPS's learned pose prior, without a network to train. The bank is drawn with another seed
+than the evaluation's reference, and from the training split only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from dmmgan.evaluate import hip_joints, realism_reference
+from dmmgan.metrics import nearest_distances
+from dmmgan.windows import WindowSet
+
+# Seeds of the bank and of the held-out poses that set the margin; the evaluation's reference
+# uses seed 0 (dmmgan.evaluate.realism_reference).
+BANK_SEED, HELD_OUT_SEED = 1, 2
+
+
+def canonical_pose_tensor(pose: Tensor, *, left_hip: int, right_hip: int) -> Tensor:
+    """:func:`dmmgan.metrics.canonical_poses` for a hip-relative, differentiable pose:
+    ``pose (..., J - 1, 3)`` (the root dropped, so ``left_hip`` and ``right_hip`` index this
+    axis) -> ``(..., 3 (J - 1))``."""
+    across = pose[..., right_hip, :2] - pose[..., left_hip, :2]  # (..., 2)
+    unit = across / torch.linalg.vector_norm(across, dim=-1, keepdim=True).clamp_min(1e-6)
+    cos, sin = unit[..., :1], unit[..., 1:]  # (..., 1)
+    x, y = pose[..., 0], pose[..., 1]
+    turned = torch.stack([cos * x + sin * y, cos * y - sin * x, pose[..., 2]], dim=-1)
+    return turned.flatten(-2)
+
+
+@dataclass
+class PosePrior:
+    """``bank (R, P)`` canonical poses in metres; ``margin`` metres; hips as pose indices."""
+
+    bank: Tensor
+    margin: float
+    left_hip: int
+    right_hip: int
+
+    @classmethod
+    def build(cls, windows: WindowSet, *, size: int) -> "PosePrior":
+        """A bank of ``size`` random training poses and the margin from 2,000 others."""
+        bank = realism_reference(windows, max_poses=size, seed=BANK_SEED)
+        held_out = realism_reference(windows, max_poses=2000, seed=HELD_OUT_SEED)
+        distances = nearest_distances(held_out, bank)
+        # A held-out pose that is also in the bank (distance 0) says nothing about the spread.
+        margin = float(np.percentile(distances[distances > 0], 95))
+        left, right = hip_joints(windows.skeleton)
+        return cls(bank=torch.from_numpy(bank), margin=margin, left_hip=left - 1,
+                   right_hip=right - 1)
+
+    def loss(self, pose: Tensor) -> Tensor:
+        """Hip-relative ``pose (..., P)`` in metres (any leading shape) -> the scalar prior."""
+        canonical = canonical_pose_tensor(pose.unflatten(-1, (-1, 3)), left_hip=self.left_hip,
+                                          right_hip=self.right_hip).reshape(-1, pose.shape[-1])
+        with torch.no_grad():
+            nearest = torch.cdist(canonical, self.bank).argmin(dim=1)  # (M,)
+        distance = torch.linalg.vector_norm(canonical - self.bank[nearest], dim=-1)
+        return torch.relu(distance - self.margin).pow(2).mean()
