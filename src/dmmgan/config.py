@@ -107,7 +107,7 @@ class TrainConfig:
     # Pose prior (dmmgan.pose_prior): generated poses at four evenly spaced future frames
     # farther from their nearest pose of a bank of pose_prior_poses training poses than the
     # spread of real poses pay the squared excess (metres), times pose_prior_weight.
-    pose_prior_weight: float = 2.0
+    pose_prior_weight: float = 8.0
     pose_prior_poses: int = 10_000
     # Rotating each training window about the vertical axis by a random angle.
     augment_rotation: bool = False
