@@ -329,3 +329,19 @@ def test_zero_velocity_calibration_on_the_real_file(h36m_archive, name) -> None:
     assert report["num_windows"] == 4313
     assert report["metrics"]["apd"] == pytest.approx(0.0, abs=1e-6)
     assert {metric: round(report["metrics"][metric], 3) for metric in CALIBRATION[name]} == CALIBRATION[name]
+
+
+@pytest.mark.parametrize("value", ["0", "-3", "2.5"])
+def test_evaluate_refuses_a_batch_size_below_one(value, capsys):
+    from dmmgan.cli import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["evaluate", "--method", "zero-velocity", "--data", "synthetic", "--batch-size", value])
+    assert exit_info.value.code == 2 and "positive integer" in capsys.readouterr().err
+
+
+def test_evaluate_function_refuses_a_batch_size_below_one(synthetic_archive):
+    windows = make_windows(synthetic_archive, PROTOCOLS["dmmgan"], "test")
+    with pytest.raises(ValueError, match="batch_size"):
+        evaluate(make_baseline("zero-velocity", predicted_frames=20, num_samples=10), windows,
+                 batch_size=0)

@@ -69,3 +69,22 @@ def test_the_export_command_writes_the_file(tiny_checkpoint, tmp_path, capsys):
         main(["export", "--checkpoint", str(tiny_checkpoint), "--format", "tflite", "--out", str(out)])
     with pytest.raises(ValueError, match="unknown export format"):
         export(None, out, "tflite")  # type: ignore[arg-type]
+
+
+def test_export_never_replaces_a_file_without_force(tiny_checkpoint, tmp_path, capsys):
+    checkpoint = tmp_path / "best.pt"
+    checkpoint.write_bytes(tiny_checkpoint.read_bytes())
+    before = checkpoint.read_bytes()
+    # --out naming the checkpoint itself would destroy the trained model.
+    with pytest.raises(SystemExit) as exit_info:
+        main(["export", "--checkpoint", str(checkpoint), "--format", "torchscript", "--out", str(checkpoint)])
+    assert exit_info.value.code == 2 and "--force" in capsys.readouterr().err
+    assert checkpoint.read_bytes() == before
+    out = tmp_path / "model.pt"
+    out.write_text("an older export")
+    with pytest.raises(SystemExit):
+        main(["export", "--checkpoint", str(checkpoint), "--format", "torchscript", "--out", str(out)])
+    assert out.read_text() == "an older export"
+    main(["export", "--checkpoint", str(checkpoint), "--format", "torchscript", "--out", str(out), "--force"])
+    assert torch.jit.load(str(out)) is not None
+    assert [path.name for path in tmp_path.iterdir() if path.name.endswith(".partial")] == []

@@ -238,3 +238,46 @@ def test_pose_prior_costs_nothing_for_real_poses_and_pulls_broken_ones(synthetic
     loss.backward()
     with torch.no_grad():  # a small step down the gradient makes the bodies more plausible
         assert prior.loss(broken - 0.5 * broken.grad / broken.grad.norm() * len(broken) ** 0.5 * 0.1) < loss
+
+
+def test_a_new_run_refuses_a_folder_with_an_earlier_run(tmp_path, tiny_config_path, synthetic_archive):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "best.pt").write_bytes(b"a trained model")
+    (out / "metrics.jsonl").write_text('{"step": 1}\n')
+    config, protocol = RunConfig.from_file(tiny_config_path), get_protocol("dmmgan")
+    with pytest.raises(FileExistsError, match="--overwrite"):
+        train(config, archive=synthetic_archive, protocol=protocol, out=out, progress=False)
+    assert (out / "best.pt").read_bytes() == b"a trained model"
+    assert (out / "metrics.jsonl").read_text() == '{"step": 1}\n'
+    best = train(config, archive=synthetic_archive, protocol=protocol, out=out, progress=False,
+                 overwrite=True)
+    assert load_checkpoint(best)["state"]["step"] == 2
+
+
+def test_an_unwritable_run_folder_fails_before_the_first_step(tmp_path, tiny_config_path, synthetic_archive):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    with pytest.raises(PermissionError, match="cannot write the run folder"):
+        train(RunConfig.from_file(tiny_config_path), archive=synthetic_archive,
+              protocol=get_protocol("dmmgan"), out=blocker / "run", progress=False)
+
+
+def test_training_stops_at_the_first_non_finite_loss(tmp_path, tiny_config_path, synthetic_archive,
+                                                     monkeypatch):
+    from dmmgan import train as training
+
+    real_step = training.STEPS["dmmgan"]
+
+    def diverging(trainer, batch):
+        values = real_step(trainer, batch)
+        return {**values, "loss": float("nan")} if trainer.state.step >= 2 else values
+
+    monkeypatch.setitem(training.STEPS, "dmmgan", diverging)
+    out = tmp_path / "run"
+    with pytest.raises(FloatingPointError, match="diverged at step 3"):
+        train(RunConfig.from_file(tiny_config_path), archive=synthetic_archive,
+              protocol=get_protocol("dmmgan"), out=out, steps=6, progress=False)
+    saved = load_checkpoint(out / "last.pt")
+    assert saved["state"]["step"] == 2  # checkpoint_every = 2: the good state, not overwritten
+    assert all(torch.isfinite(value).all() for value in saved["model"].values())

@@ -17,6 +17,17 @@ from dmmgan.protocols import PROTOCOLS, Protocol, get_protocol
 from dmmgan.windows import SPLITS, make_windows
 
 
+def _positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
 def _data_info(args: argparse.Namespace) -> None:
     archive = load_archive(args.path)
     print(f"archive:   {archive.source}")
@@ -110,7 +121,8 @@ def _train(args: argparse.Namespace) -> None:
                                 seed=args.seed)
     archive = load_archive(args.data)
     best = train(config, archive=archive, protocol=get_protocol(args.protocol), out=args.out,
-                 resume=args.resume, steps=args.steps, minutes=args.minutes)
+                 resume=args.resume, steps=args.steps, minutes=args.minutes,
+                 overwrite=args.overwrite)
     print(f"best checkpoint: {best}")
 
 
@@ -160,7 +172,7 @@ def _export(args: argparse.Namespace) -> None:
     from dmmgan.predict import Predictor
 
     predictor = Predictor.from_checkpoint(args.checkpoint)
-    path = export(predictor, args.out, args.format)
+    path = export(predictor, args.out, args.format, overwrite=args.force)
     protocol, joints = predictor.protocol, predictor.skeleton.num_joints
     print(f"wrote {path} ({args.format}): history (B, {protocol.observed_frames}, {joints}, 3) -> "
           f"joints (B, {predictor.num_samples}, {protocol.predicted_frames}, {joints}, 3), "
@@ -224,7 +236,8 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--split", choices=["test", "val"], default="test")
     evaluate.add_argument("--json", help="write the report to this JSON file")
     evaluate.add_argument("--save-predictions", help="write all predictions to this .npz")
-    evaluate.add_argument("--batch-size", type=int, default=64)
+    evaluate.add_argument("--batch-size", type=_positive_int, default=64,
+                          help="windows per call of the method (default 64)")
     evaluate.add_argument("--seed", type=int, default=0,
                           help="seeds the random draws of a stochastic method (DLow)")
     evaluate.add_argument("--no-realism", action="store_true",
@@ -243,6 +256,8 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--minutes", type=float, help="stop after this many minutes of training")
     train.add_argument("--seed", type=int)
     train.add_argument("--resume", action="store_true", help="continue the run in --out")
+    train.add_argument("--overwrite", action="store_true",
+                       help="start afresh in an --out that holds an earlier run, deleting it")
     train.set_defaults(run=_train)
 
     demo = commands.add_parser("demo", help="train a small DMMGAN and compare it with the baselines")
@@ -258,6 +273,7 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("--checkpoint", required=True, help="a trained model's checkpoint")
     export.add_argument("--format", choices=["torchscript", "onnx"], required=True)
     export.add_argument("--out", required=True, help="the file to write, e.g. model.pt or model.onnx")
+    export.add_argument("--force", action="store_true", help="replace --out if it exists")
     export.set_defaults(run=_export)
 
     visualize = commands.add_parser("visualize", help="draw a checkpoint's predictions for one window")
@@ -284,7 +300,7 @@ def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
     try:
         args.run(args)
-    except (CheckpointError, DataError, FileExistsError, FileNotFoundError, ValueError) as error:
+    except (CheckpointError, DataError, OSError, FloatingPointError, ValueError) as error:
         print(f"dmmgan: error: {error}", file=sys.stderr)
         raise SystemExit(2) from error
 

@@ -142,6 +142,8 @@ def evaluate(predict: PredictFn, windows: WindowSet, *, batch_size: int = 64,
     (:func:`realism_reference`), they include ``realism@Hs`` and ``implausible@Hs`` at 1 s and
     2 s, and the report has ``"implausible_cut"`` and ``"implausible_per_sample@2s"``.
     """
+    if not isinstance(batch_size, int) or batch_size < 1:
+        raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
     protocol, keys, starts = windows.protocol, windows.keys, windows.starts
     motion = windows.gather()
     observed, future = motion[:, :protocol.observed_frames], motion[:, protocol.observed_frames:]

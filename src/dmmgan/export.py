@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import copy
 import json
+import os
 import warnings
 from pathlib import Path
 from typing import Any
@@ -73,13 +74,28 @@ def describe(predictor: Predictor) -> dict[str, Any]:
     }
 
 
-def export(predictor: Predictor, path: str | Path, format: str) -> Path:
+def export(predictor: Predictor, path: str | Path, format: str, *, overwrite: bool = False) -> Path:
     """Write ``predictor``'s generator to ``path`` as ``format`` (``"torchscript"`` or
-    ``"onnx"``); returns the path."""
+    ``"onnx"``); returns the path. An existing file is an error unless ``overwrite``; the file
+    is written beside ``path`` and renamed into place, so a failed export leaves nothing half
+    written and replaces nothing."""
     if format not in FORMATS:
         raise ValueError(f"unknown export format {format!r}; valid: {', '.join(FORMATS)}")
     path = Path(path)
+    if path.exists() and not overwrite:
+        raise FileExistsError(f"{str(path)!r} already exists; choose another --out, or pass "
+                              "--force to replace it")
     path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(f".{path.name}.partial")
+    try:
+        _write(predictor, partial, format)
+        os.replace(partial, path)
+    finally:
+        partial.unlink(missing_ok=True)
+    return path
+
+
+def _write(predictor: Predictor, path: Path, format: str) -> None:
     module = GlobalGenerator(predictor)
     protocol = predictor.protocol
     # Batch 2, not 1, so that nothing specialises on a batch of one.
@@ -95,7 +111,6 @@ def export(predictor: Predictor, path: str | Path, format: str) -> Path:
             torch.jit.save(traced, str(path), _extra_files={"dmmgan.json": description})
         else:
             _export_onnx(module, example, path, description)
-    return path
 
 
 def _export_onnx(module: nn.Module, example: torch.Tensor, path: Path, description: str) -> None:

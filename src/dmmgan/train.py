@@ -370,30 +370,42 @@ def validation_score(metrics: dict[str, float]) -> float:
     return metrics["ade"] + metrics["fde"] + metrics["ade_hip"] + metrics["fde_hip"]
 
 
+# What a run folder holds; a new run refuses a folder that holds any of them.
+RUN_ARTEFACTS = ("last.pt", "best.pt", "metrics.jsonl", "config.toml")
+
+
 def train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protocol,
           out: str | Path, resume: bool = False, steps: int | None = None,
-          minutes: float | None = None, progress: bool = True) -> Path:
+          minutes: float | None = None, progress: bool = True, overwrite: bool = False) -> Path:
     """Train (or resume) a run in folder ``out``; returns the path of ``best.pt``.
 
     ``steps`` and ``minutes``, when given, replace the config's budget. With ``resume``, the
     config and protocol saved in ``out/last.pt`` are used (pass ``config=None``), and only the
-    budget may change.
+    budget may change. A new run refuses a folder with an earlier run's files unless
+    ``overwrite``, which deletes them first. Training stops with a :class:`FloatingPointError`
+    at the first non-finite loss, before anything of that step is saved.
     """
     out = Path(out)
     last, best = out / "last.pt", out / "best.pt"
+    earlier = [name for name in RUN_ARTEFACTS if (out / name).exists()]
     if resume:
         if not last.is_file():
             raise FileNotFoundError(f"nothing to resume: {str(last)!r} does not exist")
         trainer = restore_trainer(last, archive)
         config, protocol = trainer.config, trainer.protocol
-    elif last.exists():
-        raise FileExistsError(f"{str(out)!r} already holds a run; pass --resume to continue it "
-                              "or choose another --out")
+    elif earlier and not overwrite:
+        raise FileExistsError(f"{str(out)!r} already holds a run ({', '.join(earlier)}); pass "
+                              "--resume to continue it, --overwrite to start afresh, or choose "
+                              "another --out")
     elif config is None:
         raise ValueError("a new run needs a config")
     else:
         trainer = build_trainer(config, protocol, archive,
                                 make_windows(archive, protocol, "train", config.split))
+    _check_writable(out)
+    if overwrite and not resume:
+        for name in earlier:
+            (out / name).unlink()
     train_windows = trainer.train_windows
     val_windows = make_windows(archive, protocol, "val", trainer.config.split)
     cfg = trainer.config.train
@@ -402,7 +414,6 @@ def train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoco
     cfg.__post_init__()
     if cfg.num_threads:
         torch.set_num_threads(cfg.num_threads)
-    out.mkdir(parents=True, exist_ok=True)
     (out / "config.toml").write_text(trainer.config.to_toml())
     log_path = out / "metrics.jsonl"
     _truncate_log(log_path, trainer.state.step)
@@ -419,6 +430,12 @@ def train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoco
             if cfg.minutes and trainer.state.elapsed >= 60 * cfg.minutes:
                 break
             values = step_fn(trainer, make_batch(trainer, train_windows))
+            if not all(math.isfinite(value) for value in values.values()):
+                raise FloatingPointError(
+                    f"training diverged at step {trainer.state.step + 1}: the losses "
+                    f"{ {k: v for k, v in values.items() if not math.isfinite(v)} } are not "
+                    f"finite. Nothing of this step was saved; {str(last)!r} holds the last good "
+                    "state. Lower train.learning_rate or gradient_clip, then start again")
             trainer.state.step += 1
             trainer.state.elapsed = time.monotonic() - started
             step = trainer.state.step
@@ -444,6 +461,17 @@ def train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoco
     if not best.exists():
         save_checkpoint(best, trainer.payload(with_training_state=False))
     return best
+
+
+def _check_writable(out: Path) -> None:
+    """Fail before the first step, not at the first checkpoint, if ``out`` cannot be written."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as error:
+        raise PermissionError(f"cannot write the run folder {str(out)!r}: {error}") from error
 
 
 def _truncate_log(path: Path, step: int) -> None:
