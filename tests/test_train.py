@@ -281,3 +281,27 @@ def test_training_stops_at_the_first_non_finite_loss(tmp_path, tiny_config_path,
     saved = load_checkpoint(out / "last.pt")
     assert saved["state"]["step"] == 2  # checkpoint_every = 2: the good state, not overwritten
     assert all(torch.isfinite(value).all() for value in saved["model"].values())
+
+
+def test_a_checkpoint_with_damaged_bytes_is_refused(tmp_path, tiny_checkpoint):
+    content = load_checkpoint(tiny_checkpoint)
+    weight = next(value for value in content["model"].values() if value.numel() >= 16)
+    data = bytearray(tiny_checkpoint.read_bytes())
+    where = data.find(weight.numpy().tobytes()[:64])
+    assert where > 0, "torch stores tensors uncompressed"
+    data[where:where + 64] = bytes(reversed(data[where:where + 64]))
+    damaged = tmp_path / "damaged.pt"
+    damaged.write_bytes(bytes(data))
+    with pytest.raises(CheckpointError, match="checksum"):
+        load_checkpoint(damaged)
+    with pytest.raises(CheckpointError, match="checksum"):
+        Predictor.from_checkpoint(damaged)
+
+
+@pytest.mark.parametrize("offset", [[5e5, 5.4e6, 0.0], [1e7, -1e7, 10.0]])
+def test_far_world_coordinates_keep_millimetre_precision(tiny_predictor, synthetic_archive, offset):
+    history = synthetic_archive.sequences["S9/Walking 1"][:25:5].astype(np.float64)
+    near = tiny_predictor(history)
+    far = tiny_predictor(history + np.array(offset))
+    assert np.abs(far.pose - near.pose).max() < 1e-3
+    assert np.abs(far.joints - np.array(offset) - near.joints).max() < 1e-3

@@ -11,11 +11,14 @@ loading never unpickles arbitrary objects. It holds:
   the elapsed time and the best validation score).
 
 Files are written to a temporary name in the same folder and renamed into place, so a run
-killed halfway leaves the previous checkpoint intact.
+killed halfway leaves the previous checkpoint intact. A SHA-256 ``checksum`` of every tensor's
+bytes is stored beside them and verified on load, so a file whose bytes were damaged (a bad
+disk, a partial copy) is refused instead of loading as garbage weights.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import tempfile
 from pathlib import Path
@@ -39,7 +42,7 @@ def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     content = {"format": FORMAT, "format_version": FORMAT_VERSION,
-               "package_version": __version__, **payload}
+               "package_version": __version__, **payload, "checksum": tensor_checksum(payload)}
     handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(handle, "wb") as file:
@@ -74,7 +77,33 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     missing = [key for key in REQUIRED if key not in content]
     if missing:
         raise CheckpointError(f"checkpoint {str(path)!r} lacks {', '.join(missing)}")
+    stored = content.pop("checksum", None)  # older checkpoints have none
+    if stored is not None and stored != tensor_checksum(
+            {key: value for key, value in content.items()
+             if key not in ("format", "format_version", "package_version")}):
+        raise CheckpointError(f"checkpoint {str(path)!r} is corrupt: its tensors do not match "
+                              "the checksum stored with them")
     return content
+
+
+def tensor_checksum(payload: Any) -> str:
+    """SHA-256 over the bytes of every tensor in ``payload`` (nested dicts and lists), in a
+    fixed order, with the keys that lead to each."""
+    digest = hashlib.sha256()
+
+    def visit(value: Any, where: str) -> None:
+        if isinstance(value, torch.Tensor):
+            digest.update(where.encode())
+            digest.update(value.detach().cpu().contiguous().view(-1).view(torch.uint8).numpy().tobytes())
+        elif isinstance(value, dict):
+            for key in sorted(value, key=str):
+                visit(value[key], f"{where}/{key}")
+        elif isinstance(value, (list, tuple)):
+            for index, item in enumerate(value):
+                visit(item, f"{where}/{index}")
+
+    visit(payload, "")
+    return digest.hexdigest()
 
 
 def load_state(module: torch.nn.Module, state: dict[str, torch.Tensor], *, what: str, path: str | Path) -> None:

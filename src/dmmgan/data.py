@@ -50,18 +50,20 @@ def validate_sequence(key: str, joints: np.ndarray, skeleton: Skeleton) -> np.nd
 
 
 def validate_joints(name: str, joints: np.ndarray, skeleton: Skeleton) -> np.ndarray:
-    """Check joint positions ``(T, J, 3)`` and return them as float32, or raise
-    :class:`DataError`, whose message starts with ``name`` (for example ``"sequence 'S9/Walking
-    1'"``): the shape, finite numbers, and metres rather than millimetres."""
+    """Check joint positions ``(T, J, 3)`` and return them as float32 (float64 stays float64,
+    for world coordinates far from the origin), or raise :class:`DataError`, whose message
+    starts with ``name`` (for example ``"sequence 'S9/Walking 1'"``): the shape, real finite
+    numbers, and metres rather than millimetres."""
     joints = np.asarray(joints)
     if joints.ndim != 3 or joints.shape[1:] != (skeleton.num_joints, 3):
         raise DataError(
             f"{name} has shape {joints.shape}; expected (T, {skeleton.num_joints}, 3) "
             f"for skeleton {skeleton.name!r}"
         )
-    if not np.issubdtype(joints.dtype, np.number):
-        raise DataError(f"{name} has dtype {joints.dtype}; expected floats")
-    joints = joints.astype(np.float32, copy=False)
+    if not (np.issubdtype(joints.dtype, np.floating) or np.issubdtype(joints.dtype, np.integer)):
+        raise DataError(f"{name} has dtype {joints.dtype}; expected real numbers (floats)")
+    if joints.dtype != np.float64:
+        joints = joints.astype(np.float32, copy=False)
     bad = ~np.isfinite(joints)
     if bad.any():
         frame = int(np.argwhere(bad)[0, 0])

@@ -118,10 +118,17 @@ class Predictor:
 
     @torch.inference_mode()
     def predict_numpy(self, observed: np.ndarray) -> np.ndarray:
-        """``observed (B, T_obs, J, 3)`` -> ``(B, N, T_pred, J, 3)``: the evaluation interface."""
-        history = torch.as_tensor(np.asarray(observed, dtype=np.float32), device=self.device)
+        """``observed (B, T_obs, J, 3)`` -> ``(B, N, T_pred, J, 3)``: the evaluation interface.
+
+        The last observed hip is subtracted in float64 before the model's float32, and added
+        back in float64, so that world coordinates far from the origin (UTM, about 5e6 m, where
+        float32 steps are 0.5 m) keep millimetre precision."""
+        observed = np.asarray(observed, dtype=np.float64)
+        origin = observed[:, -1:, :1]  # (B, 1, 1, 3)
+        history = torch.as_tensor((observed - origin).astype(np.float32), device=self.device)
         pose, hip = self.model(*self.encode(history))
-        return self.decode(pose, hip, history[:, -1, 0]).cpu().numpy()
+        local = self.decode(pose, hip, history[:, -1, 0]).cpu().numpy()  # about the origin
+        return local + origin[:, None]
 
     def __call__(self, history: np.ndarray | torch.Tensor, num_samples: int | None = None) -> Prediction:
         """``history (T_obs, J, 3)`` or ``(B, T_obs, J, 3)``, global, metres, at ``protocol.fps``.
