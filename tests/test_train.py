@@ -305,3 +305,23 @@ def test_far_world_coordinates_keep_millimetre_precision(tiny_predictor, synthet
     far = tiny_predictor(history + np.array(offset))
     assert np.abs(far.pose - near.pose).max() < 1e-3
     assert np.abs(far.joints - np.array(offset) - near.joints).max() < 1e-3
+
+
+@pytest.mark.parametrize(("table", "key", "value", "expected"), [
+    ("train", "augment_rotation", "no", "train.augment_rotation must be a bool"),
+    ("split", "train_subjects", "S11", "split.train_subjects must be a list of str"),
+    ("train", "steps", "20", "train.steps must be an int"),
+    ("train", "learning_rate", "fast", "train.learning_rate must be a float"),
+    ("train", "batch_size", 8.5, "train.batch_size must be an int"),
+    ("train", "steps", True, "train.steps must be an int"),
+    ("model", "d_model", 12.0, "model.d_model must be an int"),
+])
+def test_config_values_are_type_checked(table, key, value, expected):
+    with pytest.raises(ConfigError, match=expected.replace(".", r"\.")):
+        RunConfig.from_dict({table: {key: value}})
+
+
+def test_config_takes_an_int_for_a_float_and_a_list_for_a_tuple():
+    config = RunConfig.from_dict({"train": {"learning_rate": 1}, "split": {"train_subjects": ["S1", "S5"]}})
+    assert config.train.learning_rate == 1.0 and isinstance(config.train.learning_rate, float)
+    assert config.split.train_subjects == ("S1", "S5")

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import tomllib
+import typing
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -226,11 +227,31 @@ def _build(kind: type, values: dict[str, Any], table: str) -> Any:
     unknown = set(values) - names
     if unknown:
         raise ConfigError(f"unknown key(s) {sorted(unknown)} in [{table}]; valid: {sorted(names)}")
-    converted = {key: tuple(value) if isinstance(value, list) else value for key, value in values.items()}
+    hints = typing.get_type_hints(kind)
+    converted = {key: _checked_value(value, hints[key], f"{table}.{key}")
+                 for key, value in values.items()}
     try:
         return kind(**converted)
     except (TypeError, ValueError) as error:
         raise ConfigError(f"[{table}]: {error}") from error
+
+
+def _checked_value(value: Any, hint: Any, where: str) -> Any:
+    """``value`` as the field type ``hint`` wants it (a TOML list becomes a tuple), or a
+    :class:`ConfigError` naming the key and the expected type. An int is accepted where a float
+    is expected; a bool is never taken for a number, nor a string for a list."""
+    if typing.get_origin(hint) is tuple:
+        item = typing.get_args(hint)[0]
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{where} must be a list of {item.__name__}, got {value!r}")
+        return tuple(_checked_value(element, item, f"{where}[{index}]")
+                     for index, element in enumerate(value))
+    if hint is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if not isinstance(value, hint) or (hint is int and isinstance(value, bool)):
+        raise ConfigError(f"{where} must be {'a' if hint is not int else 'an'} "
+                          f"{hint.__name__}, got {value!r} ({type(value).__name__})")
+    return value
 
 
 def _toml_value(value: Any) -> str:
