@@ -325,3 +325,21 @@ def test_config_takes_an_int_for_a_float_and_a_list_for_a_tuple():
     config = RunConfig.from_dict({"train": {"learning_rate": 1}, "split": {"train_subjects": ["S1", "S5"]}})
     assert config.train.learning_rate == 1.0 and isinstance(config.train.learning_rate, float)
     assert config.split.train_subjects == ("S1", "S5")
+
+
+def test_resume_refuses_other_training_data(tmp_path, tiny_config_path, synthetic_archive):
+    import dataclasses
+
+    out = tmp_path / "run"
+    protocol = get_protocol("dmmgan")
+    train(RunConfig.from_file(tiny_config_path), archive=synthetic_archive, protocol=protocol,
+          out=out, progress=False)
+    moved = {key: value + np.float32(0.01) if key.startswith("S1/") else value
+             for key, value in synthetic_archive.sequences.items()}
+    other = dataclasses.replace(synthetic_archive, sequences=moved, source="other.npz")
+    with pytest.raises(CheckpointError, match="trained on 'synthetic'.*--data it started with"):
+        train(None, archive=other, protocol=protocol, out=out, resume=True, steps=4, progress=False)
+    # The same data resumes.
+    train(None, archive=synthetic_archive, protocol=protocol, out=out, resume=True, steps=4,
+          progress=False)
+    assert load_checkpoint(out / "last.pt")["state"]["step"] == 4

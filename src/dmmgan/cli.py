@@ -112,15 +112,16 @@ def _train(args: argparse.Namespace) -> None:
     from dmmgan.config import RunConfig
     from dmmgan.train import train
 
-    if args.resume and (args.config or args.method or args.variant or args.seed is not None):
-        raise SystemExit("dmmgan train: a resumed run keeps its saved config; only --steps and "
-                         "--minutes may change")
+    if args.resume and (args.config or args.method or args.variant or args.seed is not None
+                        or args.protocol is not None):
+        raise SystemExit("dmmgan train: a resumed run keeps its saved config and protocol; only "
+                         "--steps and --minutes may change")
     config = None
     if not args.resume:
         config = RunConfig.load(args.config, method=args.method, variant=args.variant,
                                 seed=args.seed)
     archive = load_archive(args.data)
-    best = train(config, archive=archive, protocol=get_protocol(args.protocol), out=args.out,
+    best = train(config, archive=archive, protocol=get_protocol(args.protocol or "dmmgan"), out=args.out,
                  resume=args.resume, steps=args.steps, minutes=args.minutes,
                  overwrite=args.overwrite)
     print(f"best checkpoint: {best}")
@@ -246,7 +247,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     train = commands.add_parser("train", help="train DMMGAN (or an ablation), or a baseline")
     train.add_argument("--data", default="synthetic", help="an .npz archive, or 'synthetic'")
-    train.add_argument("--protocol", choices=list(PROTOCOLS), default="dmmgan")
+    train.add_argument("--protocol", choices=list(PROTOCOLS),
+                       help="the evaluation protocol to train for (default dmmgan); a resumed run keeps its own")
     train.add_argument("--out", required=True, help="the run folder, e.g. runs/NAME")
     train.add_argument("--method", choices=list(METHODS),
                        help="dmmgan (default), dlow (Adapted DLow) or stpotr (deterministic)")

@@ -86,6 +86,7 @@ class Trainer:
             "normalizer": {k: torch.from_numpy(v) for k, v in self.normalizer.to_arrays().items()},
             "model": self.model.state_dict(),
             "state": self.state.to_dict(),
+            "data": {"source": self.archive.source, "fingerprint": self.data_fingerprint},
         }
         if with_training_state:
             if self.critic is not None:
@@ -99,6 +100,7 @@ class Trainer:
         self.predictor = Predictor(model=self.model, normalizer=self.normalizer,
                                    protocol=self.protocol, skeleton=self.archive.skeleton)
         cfg = self.config.train
+        self.data_fingerprint = self.train_windows.fingerprint()
         # DMMGAN's pseudo ground truth and pose prior, derived from the data and the seed (not
         # saved: a resumed run rebuilds them identically).
         dmmgan = cfg.method == "dmmgan"
@@ -153,6 +155,12 @@ def restore_trainer(path: Path, archive: MotionArchive) -> Trainer:
         raise CheckpointError(f"{str(path)!r} was trained on skeleton {content['skeleton']['name']!r}, "
                               f"not {archive.skeleton.name!r}")
     config = config.resolved(protocol, archive.skeleton)
+    train_windows = make_windows(archive, protocol, "train", config.split)
+    saved = content.get("data")  # older checkpoints have none
+    if saved is not None and saved["fingerprint"] != train_windows.fingerprint():
+        raise CheckpointError(f"{str(path)!r} was trained on {saved['source']!r}, and the training "
+                              f"split of {archive.source!r} differs from it; resume with the "
+                              "--data it started with")
     model, critic, optimizers = _networks(config)
     load_state(model, content["model"], what="model", path=path)
     if critic is not None:
@@ -167,7 +175,7 @@ def restore_trainer(path: Path, archive: MotionArchive) -> Trainer:
         normalizer=Normalizer.from_arrays({k: v.numpy() for k, v in content["normalizer"].items()}),
         model=model, critic=critic, optimizers=optimizers,
         sampler=torch.Generator(), state=TrainState(**content["state"]),
-        train_windows=make_windows(archive, protocol, "train", config.split),
+        train_windows=train_windows,
     )
     torch.set_rng_state(content["rng"]["torch"])
     trainer.sampler.set_state(content["rng"]["sampler"])

@@ -10,6 +10,7 @@ the training frames.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -68,6 +69,13 @@ class WindowSet:
     @property
     def actions(self) -> list[str]:
         return [parse_key(key)[1] for key in self.keys]
+
+    def fingerprint(self) -> str:
+        """SHA-256 of the frames and window offsets: the same data cut the same way gives the
+        same value (a resumed run checks that it trains on what it started on)."""
+        digest = hashlib.sha256(np.ascontiguousarray(self.buffer, dtype=np.float32).tobytes())
+        digest.update(np.ascontiguousarray(self.offsets, dtype=np.int64).tobytes())
+        return digest.hexdigest()
 
     def gather(self, indices: np.ndarray | slice | None = None) -> np.ndarray:
         """Windows ``(W, T_obs + T_pred, J, 3)`` for ``indices`` (all when ``None``)."""
