@@ -381,3 +381,24 @@ def test_real_file_has_4313_test_windows(h36m_archive, protocol) -> None:
     windows = make_windows(h36m_archive, protocol, "test")
     assert len(windows) == 4313
     assert {key.split("/")[0] for key in windows.keys} == {"S9", "S11"}
+
+
+def test_degenerate_and_y_up_bodies(synthetic_archive):
+    import warnings
+
+    from dmmgan.data import DataError, UpAxisWarning, validate_joints
+    from dmmgan.skeleton import H36M_17
+
+    walk = synthetic_archive.sequences["S9/Walking 1"][:50]
+    for bad in (np.zeros_like(walk), np.broadcast_to(walk[:, :1], walk.shape), np.round(walk)):
+        with pytest.raises(DataError, match="zero length"):
+            validate_joints("sequence 'x'", bad, H36M_17)
+    with pytest.raises(DataError, match="real numbers"):
+        validate_joints("sequence 'x'", walk.astype(np.complex64), H36M_17)
+    y_up = np.stack([walk[..., 0], walk[..., 2], -walk[..., 1]], axis=-1)
+    with pytest.warns(UpAxisWarning, match=r"upright along y.*\(x, y, z\) -> \(x, -z, y\)"):
+        validate_joints("sequence 'x'", y_up, H36M_17)
+    restored = np.stack([y_up[..., 0], -y_up[..., 2], y_up[..., 1]], axis=-1)  # the advised fix
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UpAxisWarning)
+        np.testing.assert_allclose(validate_joints("sequence 'x'", restored, H36M_17), walk, atol=1e-6)

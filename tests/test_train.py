@@ -343,3 +343,16 @@ def test_resume_refuses_other_training_data(tmp_path, tiny_config_path, syntheti
     train(None, archive=synthetic_archive, protocol=protocol, out=out, resume=True, steps=4,
           progress=False)
     assert load_checkpoint(out / "last.pt")["state"]["step"] == 4
+
+
+def test_predictor_resamples_a_history_at_another_rate(tiny_predictor, synthetic_archive):
+    walk = synthetic_archive.sequences["S9/Walking 1"]  # 50 Hz
+    at_model_rate = tiny_predictor(walk[:25:5])  # 10 FPS, frames 0, 5, ..., 20
+    at_50hz = tiny_predictor(walk[:21], fps=50)  # the same 0.4 s at 50 Hz
+    np.testing.assert_allclose(at_50hz.joints, at_model_rate.joints, atol=1e-5)
+    with pytest.raises(ValueError, match="needs 0.4 s"):
+        tiny_predictor(walk[:15], fps=50)
+    with pytest.raises(ValueError, match="fps="):
+        tiny_predictor(walk[:3:5])
+    with pytest.raises(ValueError, match="fps must be"):
+        tiny_predictor(walk[:21], fps=0)

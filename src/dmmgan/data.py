@@ -17,6 +17,7 @@ Two file formats are read:
 from __future__ import annotations
 
 import re
+import warnings
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +30,12 @@ SYNTHETIC = "synthetic"
 _KEY = re.compile(r"^(?P<subject>[^/]+)/(?P<action>.+?)(?:\s+(?P<trial>\d+))?$")
 # Bone lengths of a human in metres are well below this; in millimetres they are far above.
 _MAX_MEDIAN_BONE_METRES = 1.5
+# A bone shorter than this (median over the frames) is no bone: constant or rounded data.
+_MIN_BONE_METRES = 1e-3
+
+
+class UpAxisWarning(UserWarning):
+    """The motion's bodies look upright along another axis than z."""
 
 
 class DataError(ValueError):
@@ -69,13 +76,37 @@ def validate_joints(name: str, joints: np.ndarray, skeleton: Skeleton) -> np.nda
         frame = int(np.argwhere(bad)[0, 0])
         raise DataError(f"{name} has {int(bad.sum())} NaN or inf values (first at frame {frame})")
     if len(joints):
-        median_bone = float(np.median(skeleton.bone_lengths(joints)))
+        lengths = skeleton.bone_lengths(joints)  # (T, E)
+        median_bone = float(np.median(lengths))
         if median_bone > _MAX_MEDIAN_BONE_METRES:
             raise DataError(
                 f"{name} has a median bone length of {median_bone:.1f}; this looks like "
                 "millimetres, but dmmgan expects metres (divide by 1000)"
             )
+        short = np.median(lengths, axis=0) < _MIN_BONE_METRES
+        if short.any():
+            child, parent = skeleton.bones[int(np.argmax(short))]
+            raise DataError(
+                f"{name} has {int(short.sum())} bone(s) of zero length, first "
+                f"{skeleton.joint_names[parent]}->{skeleton.joint_names[child]}: constant, "
+                "all-zero or rounded coordinates are not a body (dmmgan expects metres as floats)"
+            )
+        _warn_if_not_z_up(name, joints)
     return joints
+
+
+def _warn_if_not_z_up(name: str, joints: np.ndarray) -> None:
+    """Warn when the body's extent about the root is larger along x or y than along z: an
+    upright body is tallest along its up axis, and dmmgan expects z up (a person lying down
+    also triggers this, hence a warning, not an error)."""
+    relative = joints - joints[:, :1]
+    extent = np.median(relative.max(axis=1) - relative.min(axis=1), axis=0)  # (3,) metres
+    tallest = int(np.argmax(extent))
+    if tallest != 2 and extent[tallest] > 1.5 * extent[2]:
+        axis = "xy"[tallest]
+        fix = "(x, y, z) -> (x, -z, y)" if axis == "y" else "(x, y, z) -> (-z, y, x)"
+        warnings.warn(f"{name}: the body looks upright along {axis}, but dmmgan expects z up; "
+                      f"turn the data {fix}", UpAxisWarning, stacklevel=3)
 
 
 @dataclass(frozen=True)

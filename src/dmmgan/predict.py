@@ -11,6 +11,7 @@ the histories that are refused instead.
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -63,6 +64,24 @@ def decode_future(pose: torch.Tensor, hip: torch.Tensor, origin: torch.Tensor,
     root = hip * stats["hip_std"] + stats["hip_mean"] + origin[:, None, None]
     relative = (pose * stats["pose_std"] + stats["pose_mean"]).unflatten(-1, (-1, 3))
     return torch.cat([root[..., None, :], relative + root[..., None, :]], dim=-2)
+
+
+def resample_history(history: np.ndarray, fps: float, target_fps: float, frames: int) -> np.ndarray:
+    """The last ``frames`` frames at ``target_fps`` of ``history (B, T, J, 3)`` at ``fps``, by
+    linear interpolation in time, the last one at the history's last frame -> ``(B, frames, J, 3)``.
+    A history shorter than ``(frames - 1) / target_fps`` seconds is a ``ValueError``."""
+    if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a positive number of frames a second, got {fps!r}")
+    duration = (history.shape[1] - 1) / fps
+    needed = (frames - 1) / target_fps
+    if duration + 1e-9 < needed:
+        raise ValueError(f"history covers {duration:g} s at {fps:g} FPS; the model needs "
+                         f"{needed:g} s ({frames} frames at {target_fps:g} FPS)")
+    position = (duration - needed + np.arange(frames) / target_fps) * fps  # in input frames
+    before = np.clip(np.floor(position + 1e-9).astype(int), 0, history.shape[1] - 1)
+    after = np.minimum(before + 1, history.shape[1] - 1)
+    weight = np.clip(position - before, 0.0, 1.0)[None, :, None, None]
+    return (1 - weight) * history[:, before] + weight * history[:, after]
 
 
 class Predictor:
@@ -130,8 +149,11 @@ class Predictor:
         local = self.decode(pose, hip, history[:, -1, 0]).cpu().numpy()  # about the origin
         return local + origin[:, None]
 
-    def __call__(self, history: np.ndarray | torch.Tensor, num_samples: int | None = None) -> Prediction:
-        """``history (T_obs, J, 3)`` or ``(B, T_obs, J, 3)``, global, metres, at ``protocol.fps``.
+    def __call__(self, history: np.ndarray | torch.Tensor, num_samples: int | None = None,
+                 *, fps: float | None = None) -> Prediction:
+        """``history (T_obs, J, 3)`` or ``(B, T_obs, J, 3)``, global, metres, at ``protocol.fps``,
+        or at ``fps`` frames a second when given: it is then resampled to the model's rate by
+        linear interpolation, ending at its last frame (:func:`resample_history`).
 
         ``num_samples`` keeps the first ``num_samples`` of the model's N futures (all by
         default). DMMGAN has no random input (its N priors are learned), and neither has the
@@ -152,9 +174,12 @@ class Predictor:
         if batch.ndim != 4 or batch.shape[2:] != (num_joints, 3):
             raise ValueError(f"history must have shape (T_obs, {num_joints}, 3) or "
                              f"(B, T_obs, {num_joints}, 3), got {array.shape}")
+        if fps is not None and fps != self.protocol.fps:
+            batch = resample_history(batch, fps, self.protocol.fps, needed)
         if batch.shape[1] < needed:
             raise ValueError(f"history has {batch.shape[1]} frames; the model needs the last "
-                             f"{needed} ({needed / self.protocol.fps:g} s at {self.protocol.fps:g} FPS)")
+                             f"{needed} ({needed / self.protocol.fps:g} s at {self.protocol.fps:g} FPS); "
+                             "a history at another rate needs fps=")
         batch = batch[:, -needed:]
         names = ["history"] if single else [f"history item {index}" for index in range(len(batch))]
         if np.issubdtype(batch.dtype, np.floating) and np.isnan(batch).any():
