@@ -53,7 +53,7 @@ def test_flat_archive_is_read_without_pickle(tmp_path) -> None:
     # An object array in a flat archive must be refused, not unpickled.
     path = tmp_path / "pickled.npz"
     np.savez(path, **{"S1/Walking 1": np.array([{"evil": 1}], dtype=object)})
-    with pytest.raises(DataError, match="not a readable .npz"):
+    with pytest.raises(DataError, match="not a readable motion archive .it holds pickled"):
         load_archive(path)
 
 
@@ -138,7 +138,7 @@ def test_missing_file(tmp_path) -> None:
 def test_text_file_is_not_an_archive(tmp_path) -> None:
     path = tmp_path / "notes.npz"
     path.write_text("these are not motions\n")
-    with pytest.raises(DataError, match=re.escape(f"{str(path)!r} is not a readable .npz motion archive")):
+    with pytest.raises(DataError, match=re.escape(f"{str(path)!r} is not an .npz archive; supported:")):
         load_archive(path)
 
 
@@ -152,7 +152,7 @@ def test_npy_file_is_not_an_archive(tmp_path) -> None:
 def test_corrupt_zip_is_not_an_archive(tmp_path) -> None:
     path = tmp_path / "broken.npz"
     path.write_bytes(b"PK\x03\x04" + b"\x00" * 40)
-    with pytest.raises(DataError, match="not a readable .npz"):
+    with pytest.raises(DataError, match="is not an .npz archive"):
         load_archive(path)
 
 
@@ -211,7 +211,7 @@ def test_test_windows_by_hand(test_archive, protocol) -> None:
 def test_no_windows_at_all(sequences_for) -> None:
     sequences = sequences_for(H36M_17, lengths={"S9/Walking 1": 125, "S1/Walking 1": 300})
     archive = MotionArchive(sequences=sequences, fps=50.0, skeleton=H36M_17, source="memory")
-    with pytest.raises(DataError, match="no test windows of 125 frames.*1 sequences too short"):
+    with pytest.raises(DataError, match="no test windows of 125 frames.*1 sequences of the test subjects S9, S11 are too short"):
         make_windows(archive, DLOW, "test")
 
 
@@ -369,7 +369,7 @@ def test_cli_data_info_synthetic(capsys) -> None:
 def test_cli_reports_bad_data(tmp_path, capsys) -> None:
     with pytest.raises(SystemExit) as exit_info:
         main(["data", "info", str(tmp_path / "nowhere.npz")])
-    assert exit_info.value.code == 2
+    assert exit_info.value.code == 1  # a failure; 2 is for usage errors
     assert "dmmgan: error:" in capsys.readouterr().err
 
 
@@ -402,3 +402,44 @@ def test_degenerate_and_y_up_bodies(synthetic_archive):
     with warnings.catch_warnings():
         warnings.simplefilter("error", UpAxisWarning)
         np.testing.assert_allclose(validate_joints("sequence 'x'", restored, H36M_17), walk, atol=1e-6)
+
+
+def test_clear_messages_for_foreign_files_units_and_subjects(tmp_path, synthetic_archive, capsys) -> None:
+    from dmmgan.data import DataError, load_archive, validate_joints
+    from dmmgan.skeleton import H36M_17
+
+    bvh = tmp_path / "walk.bvh"
+    bvh.write_text("HIERARCHY\nROOT Hips\n")
+    with pytest.raises(DataError, match="not an .npz archive; supported: the flat motion archive"):
+        load_archive(bvh)
+    walk = synthetic_archive.sequences["S9/Walking 1"][:20]
+    with pytest.raises(DataError, match=r"centimetres.*divide by 100\)"):
+        validate_joints("sequence 'x'", walk * 100, H36M_17)
+    with pytest.raises(DataError, match=r"millimetres.*divide by 1000\)"):
+        validate_joints("sequence 'x'", walk * 1000, H36M_17)
+    only_train = tmp_path / "train-only.npz"
+    np.savez(only_train, **{key: value for key, value in synthetic_archive.sequences.items()
+                            if key.startswith("S1/")})
+    from dmmgan.protocols import get_protocol
+    from dmmgan.windows import make_windows
+
+    with pytest.raises(DataError, match="test subjects S9, S11 .*the archive's subjects are S1"):
+        make_windows(load_archive(only_train), get_protocol("dmmgan"), "test")
+    unknown = tmp_path / "unknown.npz"
+    np.savez(unknown, **{"S42/Walking 1": synthetic_archive.sequences["S9/Walking 1"]})
+    with pytest.raises(SystemExit) as exit_info:
+        main(["data", "info", str(unknown)])
+    assert exit_info.value.code == 1 and "S42" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--version"])
+    assert exit_info.value.code == 0 and "dmmgan 0." in capsys.readouterr().out
+
+
+def test_the_public_api_is_importable_from_the_package() -> None:
+    import dmmgan
+    from dmmgan import Predictor, StreamingPredictor, load_archive
+
+    assert Predictor.__module__ == "dmmgan.predict" and callable(load_archive)
+    assert StreamingPredictor.__name__ == "StreamingPredictor"
+    with pytest.raises(AttributeError):
+        dmmgan.nothing_here

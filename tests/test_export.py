@@ -78,7 +78,7 @@ def test_export_never_replaces_a_file_without_force(tiny_checkpoint, tmp_path, c
     # --out naming the checkpoint itself would destroy the trained model.
     with pytest.raises(SystemExit) as exit_info:
         main(["export", "--checkpoint", str(checkpoint), "--format", "torchscript", "--out", str(checkpoint)])
-    assert exit_info.value.code == 2 and "--force" in capsys.readouterr().err
+    assert exit_info.value.code == 1 and "--force" in capsys.readouterr().err
     assert checkpoint.read_bytes() == before
     out = tmp_path / "model.pt"
     out.write_text("an older export")

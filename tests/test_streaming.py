@@ -160,3 +160,9 @@ def test_bad_frames_are_refused_and_leave_the_stream_as_it_was(tiny_predictor, m
     assert results[-1] is not None  # nothing refused above changed the stream
     with pytest.raises(ValueError, match="max_gap_seconds"):
         StreamingPredictor(tiny_predictor, max_gap_seconds=0)
+
+
+def test_a_missing_timestamp_is_a_value_error(tiny_predictor, synthetic_archive):
+    stream = StreamingPredictor(tiny_predictor)
+    with pytest.raises(ValueError, match="timestamp must be a number"):
+        stream.push(synthetic_archive.sequences["S9/Walking 1"][0], None)

@@ -9,12 +9,13 @@ from pathlib import Path
 
 import numpy as np
 
+from dmmgan import __version__
 from dmmgan.checkpoint import CheckpointError
 from dmmgan.config import VARIANTS
 from dmmgan.data import DataError, MotionArchive, load_archive
 from dmmgan.methods import METHODS
 from dmmgan.protocols import PROTOCOLS, Protocol, get_protocol
-from dmmgan.windows import SPLITS, make_windows
+from dmmgan.windows import SPLITS, SplitConfig, make_windows, split_of
 
 
 def _positive_int(text: str) -> int:
@@ -36,6 +37,8 @@ def _data_info(args: argparse.Namespace) -> None:
           f"({archive.num_frames / archive.fps / 60:.1f} minutes) in {len(archive.sequences)} sequences")
     print(f"subjects:  {', '.join(archive.subjects)}")
     print(f"actions:   {', '.join(archive.actions)}")
+    for key in archive.sequences:  # an unknown subject is an error, not "0 windows"
+        split_of(key, SplitConfig())
     for protocol in PROTOCOLS.values():
         counts = []
         for split in SPLITS:
@@ -220,6 +223,7 @@ def _plot_metrics(args: argparse.Namespace) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dmmgan", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"dmmgan {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
 
     data = commands.add_parser("data", help="inspect motion data")
@@ -304,7 +308,7 @@ def main(argv: list[str] | None = None) -> None:
         args.run(args)
     except (CheckpointError, DataError, OSError, FloatingPointError, ValueError) as error:
         print(f"dmmgan: error: {error}", file=sys.stderr)
-        raise SystemExit(2) from error
+        raise SystemExit(1) from error  # 2 is argparse's, for usage errors
 
 
 if __name__ == "__main__":

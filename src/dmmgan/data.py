@@ -34,6 +34,10 @@ _MAX_MEDIAN_BONE_METRES = 1.5
 _MIN_BONE_METRES = 1e-3
 
 
+SUPPORTED_FORMATS = ("the flat motion archive (an .npz of (T, J, 3) arrays keyed 'Subject/Action "
+                     "trial'), VideoPose3D's data_3d_h36m.npz, or 'synthetic'")
+
+
 class UpAxisWarning(UserWarning):
     """The motion's bodies look upright along another axis than z."""
 
@@ -79,9 +83,10 @@ def validate_joints(name: str, joints: np.ndarray, skeleton: Skeleton) -> np.nda
         lengths = skeleton.bone_lengths(joints)  # (T, E)
         median_bone = float(np.median(lengths))
         if median_bone > _MAX_MEDIAN_BONE_METRES:
+            unit, factor = ("millimetres", 1000) if median_bone > 50 else ("centimetres", 100)
             raise DataError(
                 f"{name} has a median bone length of {median_bone:.1f}; this looks like "
-                "millimetres, but dmmgan expects metres (divide by 1000)"
+                f"{unit}, but dmmgan expects metres (divide by {factor})"
             )
         short = np.median(lengths, axis=0) < _MIN_BONE_METRES
         if short.any():
@@ -156,12 +161,14 @@ def load_archive(source: str | Path, *, skeleton: Skeleton = H36M_17, fps: float
     path = Path(source)
     if not path.is_file():
         raise FileNotFoundError(f"motion archive {str(path)!r} does not exist")
+    if not zipfile.is_zipfile(path):
+        with open(path, "rb") as file:
+            npy = file.read(6) == b"\x93NUMPY"
+        what = ("holds a single array, not an .npz archive of sequences keyed 'Subject/Action "
+                "trial'" if npy else "is not an .npz archive")
+        raise DataError(f"{str(path)!r} {what}; supported: {SUPPORTED_FORMATS}")
     try:
-        loaded = np.load(path, allow_pickle=False)
-        if not isinstance(loaded, np.lib.npyio.NpzFile):
-            raise DataError(f"{str(path)!r} holds a single array, not an .npz archive of sequences "
-                            "keyed 'Subject/Action trial'")
-        with loaded as archive:
+        with np.load(path, allow_pickle=False) as archive:
             if "positions_3d" in archive.files:
                 sequences = _read_videopose3d(path, skeleton)
             else:
@@ -169,7 +176,11 @@ def load_archive(source: str | Path, *, skeleton: Skeleton = H36M_17, fps: float
     except DataError:
         raise
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
-        raise DataError(f"{str(path)!r} is not a readable .npz motion archive: {error}") from error
+        # numpy's advice to allow pickle does not apply: only VideoPose3D's file is unpickled.
+        reason = ("it holds pickled (object) arrays, which dmmgan does not unpickle"
+                  if "allow_pickle" in str(error) else str(error))
+        raise DataError(f"{str(path)!r} is not a readable motion archive ({reason}); supported: "
+                        f"{SUPPORTED_FORMATS}") from error
     if not sequences:
         raise DataError(f"{str(path)!r} holds no sequences")
     return MotionArchive(sequences=sequences, fps=fps, skeleton=skeleton, source=str(path))

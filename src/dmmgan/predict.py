@@ -171,9 +171,9 @@ class Predictor:
         if num_samples is not None and not 1 <= num_samples <= self.num_samples:
             raise ValueError(f"num_samples must be in [1, {self.num_samples}] for this model, "
                              f"got {num_samples}")
-        if batch.ndim != 4 or batch.shape[2:] != (num_joints, 3):
+        if batch.ndim != 4 or batch.shape[2:] != (num_joints, 3) or len(batch) == 0:
             raise ValueError(f"history must have shape (T_obs, {num_joints}, 3) or "
-                             f"(B, T_obs, {num_joints}, 3), got {array.shape}")
+                             f"(B, T_obs, {num_joints}, 3) with B >= 1, got {array.shape}")
         if fps is not None and fps != self.protocol.fps:
             batch = resample_history(batch, fps, self.protocol.fps, needed)
         if batch.shape[1] < needed:

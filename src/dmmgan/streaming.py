@@ -78,7 +78,10 @@ class StreamingPredictor:
         Returns a prediction from the last ``T_obs`` grid frames when this frame completes a
         grid frame and enough history is buffered, else ``None``.
         """
-        timestamp = float(timestamp)
+        try:
+            timestamp = float(timestamp)
+        except (TypeError, ValueError):
+            raise ValueError(f"timestamp must be a number of seconds, got {timestamp!r}") from None
         frame = self._checked(frame, timestamp)
         if self._last is None or timestamp - self._last[0] > self.max_gap_seconds:
             self._history.clear()

@@ -135,9 +135,12 @@ def make_windows(archive: MotionArchive, protocol: Protocol, split: str,
         if not found:
             skipped.append(key)
     if not pieces:
+        wanted = config.test_subjects if split == "test" else config.train_subjects
         raise DataError(
             f"no {split} windows of {length} frames in {archive.source!r} for protocol "
-            f"{protocol.name!r} ({len(skipped)} sequences too short)"
+            f"{protocol.name!r}: {len(skipped)} sequences of the {split} subjects "
+            f"{', '.join(wanted)} are too short; the archive's subjects are "
+            f"{', '.join(sorted({parse_key(key)[0] for key in archive.sequences}))}"
         )
     return WindowSet(
         protocol=protocol,
