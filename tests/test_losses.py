@@ -265,3 +265,16 @@ def test_similarity_loss_takes_one_threshold_per_joint() -> None:
     pred[0, 1, 0, :, 0] = 1.0  # both joints 1 apart
     per_joint = similarity_loss(pred, epsilon=torch.tensor([0.5, 3.0]), variant="hinge")
     torch.testing.assert_close(per_joint, torch.tensor((0.0 + 2.0 ** 2) / 2))
+
+
+def test_similarity_loss_can_leave_the_best_sample_out() -> None:
+    pred = torch.zeros(1, 3, 1, 1, 3)
+    pred[0, 1, 0, 0, 0] = 0.1  # samples 0 and 1 are the closest pair
+    pred[0, 2, 0, 0, 0] = 1.0
+    pred.requires_grad_(True)
+    loss = similarity_loss(pred, epsilon=2.0, variant="hinge", exclude=torch.tensor([0]))
+    torch.testing.assert_close(loss, torch.tensor((2.0 - 0.9) ** 2))  # the pair (1, 2)
+    loss.backward()
+    assert pred.grad[0, 0].abs().sum() == 0 and pred.grad[0, 1].abs().sum() > 0
+    with pytest.raises(ValueError, match="at least 3"):
+        similarity_loss(pred[:, :2], epsilon=1.0, variant="hinge", exclude=torch.tensor([0]))

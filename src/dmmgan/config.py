@@ -90,6 +90,10 @@ class TrainConfig:
     # one, a wrist a large one), so a real body can meet all of them; "uniform": the paper's
     # one epsilon for every joint, which the hips can only meet by breaking the pelvis.
     similarity_scale: str = "joint"
+    # True: the best sample Gamma is left out of the closest-pair search, so the similarity
+    # loss spreads the other N - 1 samples and never pushes Gamma away from the truth; False:
+    # the paper's search over all N.
+    similarity_excludes_best: bool = True
     # "metric": the best sample Gamma is chosen by the evaluation's distance (the L2 norm of
     # the whole pose vector, summed over frames) and the pose MSE terms are in metres (rescaled
     # by the mean pose variance, so their size stays that of a z-score MSE); "paper": Gamma by

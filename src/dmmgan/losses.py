@@ -93,7 +93,8 @@ def multimodal_loss(pred: Tensor, futures: Tensor, valid: Tensor, *, distance: T
     return (per_future * valid).sum() / valid.sum().clamp_min(1)
 
 
-def similarity_loss(pred_pose: Tensor, *, epsilon: float | Tensor, variant: str = "paper") -> Tensor:
+def similarity_loss(pred_pose: Tensor, *, epsilon: float | Tensor, variant: str = "paper",
+                    exclude: Tensor | None = None) -> Tensor:
     """Similarity Loss on the closest pair of samples.
 
     ``Gamma1, Gamma2 = argmin_{g1 != g2} sum_t sum_j d(pred[g1, t, j], pred[g2, t, j])``,
@@ -108,7 +109,9 @@ def similarity_loss(pred_pose: Tensor, *, epsilon: float | Tensor, variant: str 
       ``epsilon`` apart.
 
     The pair is chosen without gradient; the loss is the mean over the batch. ``epsilon`` is
-    one threshold (the paper's) or one per joint, ``(J',)``.
+    one threshold (the paper's) or one per joint, ``(J',)``. ``exclude (B,)`` long, when given,
+    leaves one sample of each item out of the pair search (the best one, so that the loss never
+    pushes it away from the truth); it needs ``N >= 3``.
 
     pred_pose ``(B, N, T, J', 3)`` with ``N >= 2`` -> scalar.
     """
@@ -125,6 +128,12 @@ def similarity_loss(pred_pose: Tensor, *, epsilon: float | Tensor, variant: str 
             [pose_distance_per_sample(pred_pose, pred_pose[:, g]) for g in range(samples)], dim=1
         )
         pair_distance.diagonal(dim1=1, dim2=2).fill_(float("inf"))  # exclude g1 == g2
+        if exclude is not None:
+            if samples < 3:
+                raise ValueError(f"similarity_loss with exclude needs at least 3 samples, got {samples}")
+            items = torch.arange(batch, device=pred_pose.device)
+            pair_distance[items, exclude] = float("inf")
+            pair_distance[items, :, exclude] = float("inf")
         closest = pair_distance.flatten(1).argmin(dim=1)  # (B,) into the N * N grid
     rows = torch.arange(batch, device=pred_pose.device)
     first = pred_pose[rows, closest // samples]  # (B, T, J', 3)

@@ -293,7 +293,7 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
     if cfg.uses_similarity and trainer.state.step < cfg.similarity_fraction * cfg.steps:
         terms["similarity"] = losses.similarity_loss(
             metres.unflatten(-1, (-1, 3)), epsilon=similarity_thresholds(trainer),
-            variant=cfg.similarity_variant)
+            variant=cfg.similarity_variant, exclude=best if cfg.similarity_excludes_best else None)
         factors["similarity"] = cfg.similarity_weight
     values = _update(trainer, "generator", terms, factors, trainer.state.step / cfg.steps)
     return {**values, "critic": critic_loss.item(), "penalty": penalty.item()}
