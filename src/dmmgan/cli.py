@@ -221,10 +221,23 @@ def _plot_metrics(args: argparse.Namespace) -> None:
     print(f"wrote {plot_metrics(load_reports(args.reports), args.out)}")
 
 
+class _DefaultsFormatter(argparse.HelpFormatter):
+    """Shows a flag's default in ``--help`` when it has a meaningful one (not None or False)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if action.default not in (None, False, argparse.SUPPRESS) and "default" not in text:
+            text += " (default: %(default)s)"
+        return text
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="dmmgan", description=__doc__)
+    formatter = _DefaultsFormatter
+    parser = argparse.ArgumentParser(prog="dmmgan", description=__doc__, formatter_class=formatter)
     parser.add_argument("--version", action="version", version=f"dmmgan {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
+    _add_parser = commands.add_parser
+    commands.add_parser = lambda *args, **kwargs: _add_parser(*args, formatter_class=formatter, **kwargs)
 
     data = commands.add_parser("data", help="inspect motion data")
     data_commands = data.add_subparsers(dest="data_command", required=True)
@@ -242,7 +255,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--json", help="write the report to this JSON file")
     evaluate.add_argument("--save-predictions", help="write all predictions to this .npz")
     evaluate.add_argument("--batch-size", type=_positive_int, default=64,
-                          help="windows per call of the method (default 64)")
+                          help="windows per call of the method")
     evaluate.add_argument("--seed", type=int, default=0,
                           help="seeds the random draws of a stochastic method (DLow)")
     evaluate.add_argument("--no-realism", action="store_true",
@@ -260,7 +273,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--config", help="a TOML file with [model], [train] and [split] tables")
     train.add_argument("--steps", type=int, help="training steps (default: the config's)")
     train.add_argument("--minutes", type=float, help="stop after this many minutes of training")
-    train.add_argument("--seed", type=int)
+    train.add_argument("--seed", type=int, help="the run's random seed (default: the config's, 0)")
     train.add_argument("--resume", action="store_true", help="continue the run in --out")
     train.add_argument("--overwrite", action="store_true",
                        help="start afresh in an --out that holds an earlier run, deleting it")
@@ -268,9 +281,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     demo = commands.add_parser("demo", help="train a small DMMGAN and compare it with the baselines")
     demo.add_argument("--data", default="synthetic", help="an .npz archive, or 'synthetic'")
-    demo.add_argument("--out", default="runs/demo")
-    demo.add_argument("--minutes", type=float, default=4.0)
-    demo.add_argument("--steps", type=int, default=1500)
+    demo.add_argument("--out", default="runs/demo", help="the run folder (resumed if it holds a run)")
+    demo.add_argument("--minutes", type=float, default=4.0, help="training time limit")
+    demo.add_argument("--steps", type=int, default=1500, help="training steps limit")
     demo.add_argument("--no-realism", action="store_true",
                       help="skip the pose realism metrics (which need the training split)")
     demo.set_defaults(run=_demo)
