@@ -345,3 +345,12 @@ def test_evaluate_function_refuses_a_batch_size_below_one(synthetic_archive):
     with pytest.raises(ValueError, match="batch_size"):
         evaluate(make_baseline("zero-velocity", predicted_frames=20, num_samples=10), windows,
                  batch_size=0)
+
+
+def test_evaluate_method_means_what_it_means_in_train(tiny_checkpoint, capsys):
+    main(["evaluate", "--method", "dmmgan", "--checkpoint", str(tiny_checkpoint), "--no-realism"])
+    assert "run" in capsys.readouterr().out  # the row is named after the run folder
+    with pytest.raises(SystemExit, match="is not a dlow model"):
+        main(["evaluate", "--method", "dlow", "--checkpoint", str(tiny_checkpoint), "--no-realism"])
+    with pytest.raises(SystemExit, match="trained model's --checkpoint"):
+        main(["evaluate", "--method", "dmmgan"])

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from dmmgan import __version__
+from dmmgan.baselines import BASELINES
 from dmmgan.checkpoint import CheckpointError
 from dmmgan.config import VARIANTS
 from dmmgan.data import DataError, MotionArchive, load_archive
@@ -71,8 +72,12 @@ def _evaluate(args: argparse.Namespace) -> None:
     from dmmgan.baselines import make_baseline
     from dmmgan.evaluate import evaluate, format_table
 
-    if (args.method is None) == (args.checkpoint is None):
-        raise SystemExit("dmmgan evaluate: give exactly one of --method and --checkpoint")
+    trained = args.method in METHODS  # as in `train --method`: needs its --checkpoint
+    if args.checkpoint is None and (args.method is None or trained):
+        raise SystemExit("dmmgan evaluate: give a trained model's --checkpoint, or a baseline "
+                         f"--method ({', '.join(BASELINES)})")
+    if args.checkpoint is not None and args.method is not None and not trained:
+        raise SystemExit("dmmgan evaluate: give a baseline --method or a --checkpoint, not both")
     archive = load_archive(args.data)
     if args.checkpoint is not None:
         import torch
@@ -81,6 +86,8 @@ def _evaluate(args: argparse.Namespace) -> None:
 
         torch.manual_seed(args.seed)  # a stochastic method (DLow) draws from the global generator
         predictor = Predictor.from_checkpoint(args.checkpoint)
+        if trained and not isinstance(predictor.model.config, METHODS[args.method]):
+            raise SystemExit(f"dmmgan evaluate: {args.checkpoint!r} is not a {args.method} model")
         protocol = predictor.protocol
         if args.protocol is not None and args.protocol != protocol.name:
             raise SystemExit(f"dmmgan evaluate: the checkpoint was trained for protocol "
@@ -246,7 +253,8 @@ def build_parser() -> argparse.ArgumentParser:
     info.set_defaults(run=_data_info)
 
     evaluate = commands.add_parser("evaluate", help="evaluate a baseline or a checkpoint")
-    evaluate.add_argument("--method", choices=["zero-velocity", "constant-velocity"])
+    evaluate.add_argument("--method", choices=[*BASELINES, *METHODS],
+                          help="a baseline, or the method of --checkpoint (checked)")
     evaluate.add_argument("--checkpoint", help="a trained model's checkpoint")
     evaluate.add_argument("--data", default="synthetic", help="an .npz archive, or 'synthetic'")
     evaluate.add_argument("--protocol", choices=list(PROTOCOLS),
