@@ -129,7 +129,7 @@ def _train(args: argparse.Namespace) -> None:
     config = None
     if not args.resume:
         config = RunConfig.load(args.config, method=args.method, variant=args.variant,
-                                seed=args.seed)
+                                seed=args.seed, num_threads=args.threads)
     archive = load_archive(args.data)
     best = train(config, archive=archive, protocol=get_protocol(args.protocol or "dmmgan"), out=args.out,
                  resume=args.resume, steps=args.steps, minutes=args.minutes,
@@ -243,10 +243,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dmmgan", description=__doc__, formatter_class=formatter)
     parser.add_argument("--version", action="version", version=f"dmmgan {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
+    threads = argparse.ArgumentParser(add_help=False)
+    threads.add_argument("--threads", type=_positive_int,
+                         help="CPU threads for torch (default: torch's, or the run config's)")
     _add_parser = commands.add_parser
-    commands.add_parser = lambda *args, **kwargs: _add_parser(*args, formatter_class=formatter, **kwargs)
+    commands.add_parser = lambda *args, **kwargs: _add_parser(
+        *args, formatter_class=formatter, parents=[threads] if kwargs.pop("computes", True) else [],
+        **kwargs)
 
-    data = commands.add_parser("data", help="inspect motion data")
+    data = commands.add_parser("data", help="inspect motion data", computes=False)
     data_commands = data.add_subparsers(dest="data_command", required=True)
     info = data_commands.add_parser("info", help="subjects, actions, frames and windows of an archive")
     info.add_argument("path", help="an .npz motion archive, or 'synthetic'")
@@ -315,7 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
                            help=".gif or .mp4 (animation; .mp4 needs ffmpeg) or .png (final poses)")
     visualize.set_defaults(run=_visualize)
 
-    plot = commands.add_parser("plot-metrics", help="plot evaluation reports against each other")
+    plot = commands.add_parser("plot-metrics", computes=False, help="plot evaluation reports against each other")
     plot.add_argument("reports", nargs="+",
                       help="JSON files of 'dmmgan evaluate --json' or results.json of 'dmmgan demo'")
     plot.add_argument("--out", required=True, help="the .png to write")
@@ -325,6 +330,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
+    if getattr(args, "threads", None):
+        import torch
+
+        torch.set_num_threads(args.threads)
     try:
         args.run(args)
     except (CheckpointError, DataError, OSError, FloatingPointError, ValueError) as error:
