@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Reproduces docs/RESULTS.md: trains its rows two at a time (one thread each, as measured),
-# then evaluates every row once on the test split.
+# then evaluates every row once on the test split. The session-3 rows (plausible futures) come
+# first; the rows of sessions 1 and 2 were measured with the code of commit abd005c, whose
+# defaults differ (check it out to reproduce them exactly).
 #   benchmarks/h36m_results.sh path/to/h36m_17j_50hz.npz [runs-folder]
 set -euo pipefail
 data=${1:?usage: $0 path/to/h36m_17j_50hz.npz [runs-folder]}
@@ -22,6 +24,16 @@ train_together() {  # protocol:variant:config:out ... (variant "-": the config's
 }
 
 mkdir -p "$runs/results"
+# Session 3: the headline DMMGAN and its MMGAN ablation, then the two retrained baselines.
+train_together dmmgan:-:h36m-dmmgan-v3:h36m-dmmgan-v3 dmmgan:-:h36m-mmgan-v3:h36m-mmgan-v3
+train_together dmmgan:-:h36m-dlow-adapted:h36m-dlow-adapted dmmgan:-:h36m-stpotr:h36m-stpotr
+for name in h36m-dmmgan-v3 h36m-mmgan-v3 h36m-dlow-adapted h36m-stpotr; do
+    $dmmgan evaluate --checkpoint "$runs/$name/best.pt" --data "$data" --json "$runs/results/$name.json"
+done
+for method in zero-velocity constant-velocity; do
+    $dmmgan evaluate --method $method --data "$data" --protocol dmmgan --json "$runs/results/dmmgan-$method.json"
+done
+[ "${SESSION3_ONLY:-0}" = 1 ] && exit 0
 train_together dmmgan:dmmgan:h36m-dmmgan-always:h36m-dmmgan dmmgan:mmgan:h36m-dmmgan:h36m-mmgan
 train_together dmmgan:dmmgan:h36m-dmmgan:h36m-dmmgan-m60 dmmgan:hip-only:h36m-hip-only:h36m-hip-only
 train_together dlow:dmmgan:h36m-dlow:h36m-dlow-dmmgan
