@@ -356,3 +356,13 @@ def test_predictor_resamples_a_history_at_another_rate(tiny_predictor, synthetic
         tiny_predictor(walk[:3:5])
     with pytest.raises(ValueError, match="fps must be"):
         tiny_predictor(walk[:21], fps=0)
+
+
+def test_torch_in_gives_torch_out(tiny_predictor, synthetic_archive):
+    history = synthetic_archive.sequences["S9/Walking 1"][:25:5]
+    from_numpy = tiny_predictor(history)
+    from_torch = tiny_predictor(torch.from_numpy(history.astype(np.float64)))
+    assert isinstance(from_torch.joints, torch.Tensor) and from_torch.joints.dtype == torch.float64
+    assert from_torch.joints.device == torch.device("cpu") and isinstance(from_numpy.joints, np.ndarray)
+    np.testing.assert_allclose(from_torch.joints.numpy(), from_numpy.joints, atol=1e-5)
+    assert isinstance(from_torch.hip, torch.Tensor) and isinstance(from_torch.pose, torch.Tensor)

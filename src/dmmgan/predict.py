@@ -38,6 +38,9 @@ class Prediction:
     - ``hip (..., N, T_pred, 3)``: the global hip (root) position;
     - ``pose (..., N, T_pred, J, 3)``: joints relative to the hip (root row is zero);
     - ``times (T_pred,)``: seconds after the last observed frame; ``fps``: the model's rate.
+
+    ``joints``, ``hip`` and ``pose`` are NumPy arrays for a NumPy history, and tensors on the
+    history's device (and of its float dtype) for a torch history; ``times`` is NumPy.
     """
 
     joints: np.ndarray
@@ -194,6 +197,10 @@ class Predictor:
             joints = joints[0]
         hip = joints[..., 0, :]
         times = np.arange(1, self.protocol.predicted_frames + 1) / self.protocol.fps
-        return Prediction(joints=joints, hip=hip, pose=joints - joints[..., :1, :], times=times,
-                          fps=self.protocol.fps)
+        pose = joints - joints[..., :1, :]
+        if isinstance(history, torch.Tensor):  # torch in, torch out, on the input's device
+            dtype = history.dtype if history.is_floating_point() else torch.float32
+            joints, hip, pose = (torch.from_numpy(np.ascontiguousarray(array)).to(history.device, dtype)
+                                 for array in (joints, hip, pose))
+        return Prediction(joints=joints, hip=hip, pose=pose, times=times, fps=self.protocol.fps)
 
