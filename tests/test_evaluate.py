@@ -72,13 +72,15 @@ def test_zero_velocity_by_hand() -> None:
     # ADE = 0.5 * 2 = 1, FDE = 1.5; ade_hip = 0.05 * 2 = 0.1, fde_hip = 0.15.
     # Horizons: de@0.5s/1s/1.5s = 0.5, 1, 1.5; per-joint mpjpe = (0.3 k + 0.4 k) / 2 = 0.35 k.
     # The two samples are equal, so the first always has the best ADE: one effective sample.
-    # The windows have no skeleton, so there are no limb figures.
+    # The windows have no skeleton, so there are no limb figures. The lowest joints stay at
+    # z = 1 (the floor), so no sample is off the floor at 1 s (2 s is out of range).
     report = evaluate(_predictor("zero-velocity"), _windows(LINE, keys=["S9/Walking 1"]),
                       progress=False)
     expected = {"apd": 0.0, "ade": 1.0, "fde": 1.5, "mmade": 1.0, "mmfde": 1.5, "ade_hip": 0.1,
                 "fde_hip": 0.15, "mmade_hip": 0.1, "mmfde_hip": 0.15, "ade_hip_best": 0.1,
                 "fde_hip_best": 0.15, "de@0.5s": 0.5, "de@1s": 1.0, "de@1.5s": 1.5,
-                "mpjpe@0.5s": 0.35, "mpjpe@1s": 0.7, "mpjpe@1.5s": 1.05, "effective_samples": 1.0}
+                "mpjpe@0.5s": 0.35, "mpjpe@1s": 0.7, "mpjpe@1.5s": 1.05, "effective_samples": 1.0,
+                "off_floor@1s": 0.0}
     assert report["metrics"] == pytest.approx(expected, abs=1e-5)
     assert list(report["metrics"])[:len(MAIN_METRICS)] == list(MAIN_METRICS)
     assert report["useful_samples"] == [1.0, 0.0]
@@ -184,7 +186,7 @@ def test_one_sample_has_no_sample_shares_and_the_table_says_so() -> None:
     several = evaluate(_predictor("zero-velocity"), windows, progress=False)
     header, _, single_row, several_row = format_table({"single": single, "several": several}).splitlines()
     columns = header.split()
-    assert columns[-4:] == ["stretch", "impl@1s", "impl@2s", "eff.N"]
+    assert columns[-5:] == ["stretch", "impl@1s", "impl@2s", "floor@2s", "eff.N"]
     cells = dict(zip(columns, single_row.split()))
     assert (cells["apd"], cells["stretch"], cells["impl@1s"], cells["eff.N"]) == ("n/a", "0.0%", "-", "n/a")
     cells = dict(zip(columns, several_row.split()))
@@ -241,7 +243,8 @@ def test_json_report(saved_run) -> None:
     horizons = [f"{name}@{seconds}s" for name in ("de", "mpjpe") for seconds in ("0.5", "1", "1.5", "2")]
     realism = [f"{name}@{seconds}s" for name in ("realism", "implausible") for seconds in ("1", "2")]
     assert set(report["metrics"]) == {*MAIN_METRICS, "ade_hip_best", "fde_hip_best", *horizons,
-                                      "limb_stretch", "limb_jitter", *realism, "effective_samples"}
+                                      "limb_stretch", "limb_jitter", *realism, "effective_samples",
+                                      "off_floor@1s", "off_floor@2s"}
     assert set(report["per_action"]) == {"Crouching", "Mixed", "Sitting", "Waiting", "Walking", "Waving"}
     assert sum(action["num_windows"] for action in report["per_action"].values()) == 660
     for action in report["per_action"].values():
@@ -249,6 +252,7 @@ def test_json_report(saved_run) -> None:
     # Constant velocity's 10 samples are all the same future: the first always wins.
     assert report["useful_samples"] == [1.0] + [0.0] * 9 and report["metrics"]["effective_samples"] == 1.0
     assert len(report["implausible_per_sample@2s"]) == 10 and set(report["implausible_cut"]) == {"1s", "2s"}
+    assert set(report["off_floor_cut"]) == {"1s", "2s"}
     # At 10 FPS, 2 s is the last predicted frame: de@2s is the FDE.
     assert report["metrics"]["de@2s"] == pytest.approx(report["metrics"]["fde"], abs=1e-9)
 

@@ -14,6 +14,8 @@ from dmmgan.metrics import (
     canonical_poses,
     effective_samples,
     fde,
+    floor_height,
+    floor_offsets,
     frame_distances,
     hip_errors,
     horizon_errors,
@@ -313,3 +315,16 @@ def test_effective_samples_of_one_winner_and_of_equal_winners() -> None:
     assert effective_samples(np.full(10, 0.1)) == pytest.approx(10.0)
     distances = np.random.default_rng(9).uniform(size=(50, 7, 3))
     assert best_sample_shares(distances).sum() == pytest.approx(1.0)
+
+
+def test_floor_offsets_see_a_floating_or_sinking_body() -> None:
+    observed = np.zeros((1, 3, 2, 3))
+    observed[..., 1, 2] = 1.0  # a foot on the floor (z = 0), a head at 1 m
+    np.testing.assert_allclose(floor_height(observed), [0.0])
+    future = np.zeros((1, 3, 2, 3))  # three samples
+    future[0, 0, :, 2] = [0.0, 1.0]  # standing
+    future[0, 1, :, 2] = [0.4, 1.4]  # floating 0.4 m up
+    future[0, 2, :, 2] = [-0.2, 0.8]  # sunk 0.2 m
+    offsets = floor_offsets(future, floor_height(observed))
+    np.testing.assert_allclose(offsets, [[0.0, 0.4, 0.2]])
+    np.testing.assert_allclose(implausible_share(offsets, 0.1), [2 / 3])

@@ -156,6 +156,10 @@ def evaluate(predict: PredictFn, windows: WindowSet, *, batch_size: int = 64,
     bones = windows.skeleton.bones if windows.skeleton is not None else None
     if bones is not None:
         reference_lengths = metrics.bone_lengths(observed[:, -1], bones)  # (W, E)
+    floor = metrics.floor_height(observed)  # (W,)
+    floor_frames = {seconds: protocol.horizon_frames(seconds) for seconds in REALISM_SECONDS
+                    if 0 <= protocol.horizon_frames(seconds) < protocol.predicted_frames}
+    off_floor: dict[float, list[np.ndarray]] = defaultdict(list)  # {H: [(B, N)]}
     realism = (None if realism_reference is None else
                _PoseRealism(realism_reference, future, skeleton=_skeleton(windows), protocol=protocol))
 
@@ -196,6 +200,8 @@ def evaluate(predict: PredictFn, windows: WindowSet, *, batch_size: int = 64,
                         metrics.limb_stretch(predicted, reference_lengths[batch], bones))
                     per_window["limb_jitter"].append(
                         metrics.limb_jitter(predicted, reference_lengths[batch], bones))
+                for seconds, frame in floor_frames.items():
+                    off_floor[seconds].append(metrics.floor_offsets(predicted[:, :, frame], floor[batch]))
                 if realism is not None:
                     realism.add(predicted)
                 bar.update(batch.stop - begin)
@@ -206,10 +212,16 @@ def evaluate(predict: PredictFn, windows: WindowSet, *, batch_size: int = 64,
     if writer is not None:
         writer.close()
     values = {name: np.concatenate(chunks) for name, chunks in per_window.items()}
-    extras: dict[str, Any] = {}
+    extras: dict[str, Any] = {"off_floor_cut": {}}
+    for seconds, frame in floor_frames.items():
+        # As for the implausible share: the cut is the truth's 95th percentile at that horizon.
+        cut = float(np.percentile(metrics.floor_offsets(future[:, frame], floor), IMPLAUSIBLE_PERCENTILE))
+        values[f"off_floor@{seconds:g}s"] = metrics.implausible_share(np.concatenate(off_floor[seconds]), cut)
+        extras["off_floor_cut"][f"{seconds:g}s"] = cut
     if realism is not None:
-        realism_values, extras = realism.summary()
+        realism_values, realism_extras = realism.summary()
         values.update(realism_values)
+        extras.update(realism_extras)
     report = summarize(values, actions=windows.actions, protocol=protocol, num_samples=num_samples,
                        sample_shares=best_counts / num_windows)
     return {**report, **extras}
@@ -321,7 +333,8 @@ def _percent(value: float) -> str:
 # (metric, column title, format) of format_table.
 TABLE_COLUMNS = (*((name, name, "{:.3f}".format) for name in MAIN_METRICS),
                  ("limb_stretch", "stretch", _percent), ("implausible@1s", "impl@1s", _percent),
-                 ("implausible@2s", "impl@2s", _percent), ("effective_samples", "eff.N", "{:.2f}".format))
+                 ("implausible@2s", "impl@2s", _percent), ("off_floor@2s", "floor@2s", _percent),
+                 ("effective_samples", "eff.N", "{:.2f}".format))
 
 
 def not_applicable(report: dict[str, Any], name: str) -> bool:

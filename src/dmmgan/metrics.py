@@ -217,9 +217,24 @@ def nearest_distances(queries: np.ndarray, reference: np.ndarray, *, chunk: int 
 
 
 def implausible_share(distances: np.ndarray, cut: float) -> np.ndarray:
-    """The fraction ``(W,)`` of each window's samples whose nearest-reference distance
-    ``distances (W, N)`` (:func:`nearest_distances`) is above ``cut``."""
+    """The fraction ``(W,)`` of each window's samples whose distance ``distances (W, N)`` (to
+    the nearest reference pose, :func:`nearest_distances`, or to the floor,
+    :func:`floor_offsets`) is above ``cut``."""
     return (distances > cut).mean(-1)
+
+
+def floor_height(observed: np.ndarray) -> np.ndarray:
+    """The floor of each window ``(W,)``: the median over the observed frames
+    ``observed (W, T_obs, J, 3)`` (z up) of the lowest joint's height."""
+    return np.median(observed[..., 2].min(-1), axis=-1)
+
+
+def floor_offsets(joints: np.ndarray, floor: np.ndarray) -> np.ndarray:
+    """How far the lowest joint of each pose ``joints (W, ..., J, 3)`` is from its window's
+    ``floor (W,)``, in metres, ``(W, ...)``: a body that floats or sinks into the floor is far
+    from it, whatever its pose (the nearest-pose realism sees hip-relative poses only)."""
+    lowest = joints[..., 2].min(-1)
+    return np.abs(lowest - floor.reshape(-1, *([1] * (lowest.ndim - 1))))
 
 
 def best_sample_shares(pose_distances: np.ndarray) -> np.ndarray:
