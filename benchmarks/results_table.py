@@ -4,8 +4,8 @@
 
 Columns follow the DMMGAN paper: Table 2 (the default) has APD, then pose and trajectory for
 ADE, FDE, MMADE and MMFDE; Table 1 (`--pose`) has the pose columns only. Both end with the
-realism columns of docs/EVALUATION.md: limb stretch and the implausible share at 1 s and 2 s
-(in %), and the effective number of samples. "n/a": not applicable to a method with one sample
+realism columns of docs/EVALUATION.md: limb stretch, the implausible share at 1 s and 2 s and
+the off-floor share at 2 s (in %), and the effective number of samples. "n/a": not applicable to a method with one sample
 (N = 1: APD, the multimodal figures, eff. N); "–": not in the report (e.g. `--no-realism`).
 """
 
