@@ -138,7 +138,8 @@ def _train(args: argparse.Namespace) -> None:
 
 
 def _demo(args: argparse.Namespace) -> None:
-    """Train a small DMMGAN, then evaluate it beside the baselines on the test split."""
+    """Train a small DMMGAN (by default its MMGAN variant), then evaluate it beside the
+    baselines on the test split."""
     from dmmgan.baselines import make_baseline
     from dmmgan.config import RunConfig
     from dmmgan.evaluate import evaluate, format_table
@@ -149,9 +150,10 @@ def _demo(args: argparse.Namespace) -> None:
     protocol = get_protocol("dmmgan")
     out = Path(args.out)
     resume = (out / "last.pt").exists()
-    print(f"1/2 training DMMGAN on {archive.source} for at most {args.minutes:g} minutes "
+    print(f"1/2 training DMMGAN (variant {args.variant}) on {archive.source} for at most {args.minutes:g} minutes "
           f"({args.steps} steps){' (resuming)' if resume else ''} -> {out}")
-    best = train(None if resume else RunConfig(), archive=archive, protocol=protocol, out=out,
+    best = train(None if resume else RunConfig.load(None, variant=args.variant), archive=archive,
+                 protocol=protocol, out=out,
                  resume=resume, steps=args.steps, minutes=args.minutes)
     print(f"2/2 evaluating on the test split ({protocol.name} protocol)")
     windows = make_windows(archive, protocol, "test")
@@ -297,6 +299,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", default="runs/demo", help="the run folder (resumed if it holds a run)")
     demo.add_argument("--minutes", type=float, default=4.0, help="training time limit")
     demo.add_argument("--steps", type=int, default=1500, help="training steps limit")
+    demo.add_argument("--variant", choices=list(VARIANTS), default="mmgan",
+                      help="mmgan (no similarity loss): in the demo's few minutes its futures are "
+                           "plausible bodies, DMMGAN's mostly not (docs/RESULTS.md); or dmmgan, hip-only")
     demo.add_argument("--no-realism", action="store_true",
                       help="skip the pose realism metrics (which need the training split)")
     demo.set_defaults(run=_demo)
