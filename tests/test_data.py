@@ -443,3 +443,11 @@ def test_the_public_api_is_importable_from_the_package() -> None:
     assert StreamingPredictor.__name__ == "StreamingPredictor"
     with pytest.raises(AttributeError):
         dmmgan.nothing_here
+
+
+def test_file_system_errors_are_one_line(tmp_path, capsys) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        main(["train", "--config", str(tmp_path), "--out", str(tmp_path / "run"), "--steps", "1"])
+    error = capsys.readouterr().err
+    assert exit_info.value.code == 1 and error.startswith("dmmgan: error:") and "Traceback" not in error
+    assert len(error.strip().splitlines()) == 1
