@@ -4,7 +4,10 @@ Both formats hold :class:`GlobalGenerator`: the global history ``(B, T_obs, J, 3
 in, the global joints of the ``N`` futures ``(B, N, T_pred, J, 3)`` out, the normalisation
 baked in as buffers. The batch size is free; ``T_obs`` and ``J`` are fixed. Nothing else of
 :class:`~dmmgan.predict.Predictor` comes along: no input checks and no filling of missing
-joints, so feed it clean histories at the model's rate. The model's time loops are unrolled
+joints, so feed it clean histories at the model's rate. Its input is float32: for world
+coordinates far from the origin (UTM, about 5e6 m, where float32 steps are 0.5 m) subtract an
+origin in float64 first (e.g. the last observed hip) and add it back to the output, as
+:class:`~dmmgan.predict.Predictor` does. The model's time loops are unrolled
 by tracing (``T_pred`` is fixed too).
 
 A JSON description (protocol, skeleton, shapes) travels with each file: TorchScript's
