@@ -86,7 +86,7 @@ class Trainer:
             "normalizer": {k: torch.from_numpy(v) for k, v in self.normalizer.to_arrays().items()},
             "model": self.model.state_dict(),
             "state": self.state.to_dict(),
-            "data": {"source": self.archive.source, "fingerprint": self.data_fingerprint},
+            "data": {"source": self.archive.source, "fingerprint": self.train_windows.fingerprint},
         }
         if with_training_state:
             if self.critic is not None:
@@ -100,7 +100,6 @@ class Trainer:
         self.predictor = Predictor(model=self.model, normalizer=self.normalizer,
                                    protocol=self.protocol, skeleton=self.archive.skeleton)
         cfg = self.config.train
-        self.data_fingerprint = self.train_windows.fingerprint()
         # DMMGAN's pseudo ground truth and pose prior, derived from the data and the seed (not
         # saved: a resumed run rebuilds them identically).
         dmmgan = cfg.method == "dmmgan"
@@ -157,7 +156,7 @@ def restore_trainer(path: Path, archive: MotionArchive) -> Trainer:
     config = config.resolved(protocol, archive.skeleton)
     train_windows = make_windows(archive, protocol, "train", config.split)
     saved = content.get("data")  # older checkpoints have none
-    if saved is not None and saved["fingerprint"] != train_windows.fingerprint():
+    if saved is not None and saved["fingerprint"] != train_windows.fingerprint:
         raise CheckpointError(f"{str(path)!r} was trained on {saved['source']!r}, and the training "
                               f"split of {archive.source!r} differs from it; resume with the "
                               "--data it started with")
@@ -196,10 +195,10 @@ def make_batch(trainer: Trainer, windows: WindowSet) -> dict[str, torch.Tensor]:
         rotation = torch.stack([cos, -sin, zero, sin, cos, zero, zero, zero, one], -1).view(-1, 3, 3)
         motion = torch.einsum("bij,btkj->btki", rotation, motion)
     pose, hip = trainer.predictor.encode(motion, last_observed=t_obs - 1)
-    relative = motion - motion[:, :, :1]
+    future = motion[:, t_obs:]
     return {"observed_pose": pose[:, :t_obs], "observed_hip": hip[:, :t_obs],
             "future_pose": pose[:, t_obs:], "future_hip": hip[:, t_obs:],
-            "future_joints": relative[:, t_obs:], "window": indices}
+            "future_joints": future - future[:, :, :1], "window": indices}
 
 
 def _update(trainer: Trainer, name: str, terms: dict[str, torch.Tensor], weights: dict[str, float],

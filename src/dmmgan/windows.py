@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -70,6 +71,7 @@ class WindowSet:
     def actions(self) -> list[str]:
         return [parse_key(key)[1] for key in self.keys]
 
+    @cached_property
     def fingerprint(self) -> str:
         """SHA-256 of the frames and window offsets: the same data cut the same way gives the
         same value (a resumed run checks that it trains on what it started on)."""
