@@ -98,6 +98,13 @@ class _PredictionWriter:
         self._partial.unlink(missing_ok=True)
 
 
+def realism_frames(protocol: Protocol) -> dict[float, int]:
+    """``{seconds: predicted frame}`` of the :data:`REALISM_SECONDS` horizons that the
+    protocol's prediction reaches."""
+    return {seconds: protocol.horizon_frames(seconds) for seconds in REALISM_SECONDS
+            if 0 <= protocol.horizon_frames(seconds) < protocol.predicted_frames}
+
+
 def hip_joints(skeleton: Skeleton) -> tuple[int, int]:
     """The ``(left, right)`` hip joints: the first symmetry pair of children of the root,
     ordered by their names' ``L``/``R`` prefix when they have one."""
@@ -157,8 +164,7 @@ def evaluate(predict: PredictFn, windows: WindowSet, *, batch_size: int = 64,
     if bones is not None:
         reference_lengths = metrics.bone_lengths(observed[:, -1], bones)  # (W, E)
     floor = metrics.floor_height(observed)  # (W,)
-    floor_frames = {seconds: protocol.horizon_frames(seconds) for seconds in REALISM_SECONDS
-                    if 0 <= protocol.horizon_frames(seconds) < protocol.predicted_frames}
+    floor_frames = realism_frames(protocol)
     off_floor: dict[float, list[np.ndarray]] = defaultdict(list)  # {H: [(B, N)]}
     realism = (None if realism_reference is None else
                _PoseRealism(realism_reference, future, skeleton=_skeleton(windows), protocol=protocol))
@@ -242,8 +248,7 @@ class _PoseRealism:
                              f"poses (R, {dims}) of skeleton {skeleton.name!r} (see realism_reference)")
         self._reference = reference
         self._left, self._right = hip_joints(skeleton)
-        self._frames = {seconds: protocol.horizon_frames(seconds) for seconds in REALISM_SECONDS
-                        if 0 <= protocol.horizon_frames(seconds) < protocol.predicted_frames}
+        self._frames = realism_frames(protocol)
         self._true = {seconds: self._nearest(future[:, frame])
                       for seconds, frame in self._frames.items()}  # {H: (W,)}
         self._predicted: dict[float, list[np.ndarray]] = defaultdict(list)  # {H: [(B, N)]}
