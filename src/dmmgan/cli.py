@@ -16,6 +16,7 @@ from dmmgan.config import VARIANTS
 from dmmgan.data import DataError, MotionArchive, load_archive
 from dmmgan.methods import METHODS
 from dmmgan.protocols import PROTOCOLS, Protocol, get_protocol
+from dmmgan.rates import RateAdapter
 from dmmgan.windows import SPLITS, SplitConfig, make_windows, split_of
 
 
@@ -88,14 +89,17 @@ def _evaluate(args: argparse.Namespace) -> None:
         predictor = Predictor.from_checkpoint(args.checkpoint)
         if trained and not isinstance(predictor.model.config, METHODS[args.method]):
             raise SystemExit(f"dmmgan evaluate: {args.checkpoint!r} is not a {args.method} model")
-        protocol = predictor.protocol
+        protocol, predict = predictor.protocol, predictor.predict_numpy
         if args.protocol is not None and args.protocol != protocol.name:
-            raise SystemExit(f"dmmgan evaluate: the checkpoint was trained for protocol "
-                             f"{protocol.name!r}, not {args.protocol!r}")
+            # A model trained at a lower rate (dlow-10fps) runs under its target (dlow).
+            try:
+                adapter = RateAdapter(model=protocol, target=get_protocol(args.protocol))
+            except ValueError as error:
+                raise SystemExit(f"dmmgan evaluate: {error}") from None
+            protocol, predict = adapter.target, adapter.wrap(predict)
         checkpoint = Path(args.checkpoint)
         # runs/NAME/best.pt is named NAME; any other file by its own name.
         name = checkpoint.parent.name if checkpoint.stem in ("best", "last") else checkpoint.stem
-        predict = predictor.predict_numpy
     else:
         protocol = get_protocol(args.protocol or "dmmgan")
         predict = make_baseline(args.method, predicted_frames=protocol.predicted_frames,
@@ -265,7 +269,8 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--checkpoint", help="a trained model's checkpoint")
     evaluate.add_argument("--data", default="synthetic", help="an .npz archive, or 'synthetic'")
     evaluate.add_argument("--protocol", choices=list(PROTOCOLS),
-                          help="default: the checkpoint's, or dmmgan")
+                          help="default: the checkpoint's, or dmmgan; a dlow-10fps checkpoint "
+                               "runs under dlow, its futures interpolated to 50 Hz")
     evaluate.add_argument("--split", choices=["test", "val"], default="test")
     evaluate.add_argument("--json", help="write the report to this JSON file")
     evaluate.add_argument("--save-predictions", help="write all predictions to this .npz")
@@ -280,7 +285,8 @@ def build_parser() -> argparse.ArgumentParser:
     train = commands.add_parser("train", help="train DMMGAN (or an ablation), or a baseline")
     train.add_argument("--data", default="synthetic", help="an .npz archive, or 'synthetic'")
     train.add_argument("--protocol", choices=list(PROTOCOLS),
-                       help="the evaluation protocol to train for (default dmmgan); a resumed run keeps its own")
+                       help="the protocol to train for (default dmmgan; dlow-10fps: for dlow at 5x fewer "
+                            "roll-out steps); a resumed run keeps its own")
     train.add_argument("--out", required=True, help="the run folder, e.g. runs/NAME")
     train.add_argument("--method", choices=list(METHODS),
                        help="dmmgan (default), dlow (Adapted DLow) or stpotr (deterministic)")

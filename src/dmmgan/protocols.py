@@ -50,6 +50,10 @@ PROTOCOLS = {
                        predicted_frames=20, num_samples=10),
     "dlow": Protocol(name="dlow", source_fps=50.0, frame_step=1, observed_frames=25,
                      predicted_frames=100, num_samples=50),
+    # A model protocol, not a benchmark: the dlow protocol's windows at 10 FPS, for models that
+    # are evaluated under `dlow` through dmmgan.rates.RateAdapter (5x fewer roll-out steps).
+    "dlow-10fps": Protocol(name="dlow-10fps", source_fps=50.0, frame_step=5, observed_frames=5,
+                           predicted_frames=20, num_samples=50),
 }
 
 HORIZONS_SECONDS = (0.5, 1.0, 1.5, 2.0)
