@@ -16,6 +16,7 @@ from dmmgan.config import VARIANTS
 from dmmgan.data import DataError, MotionArchive, load_archive
 from dmmgan.methods import METHODS
 from dmmgan.protocols import PROTOCOLS, Protocol, get_protocol
+from dmmgan.readers.bvh import UNITS, UP_AXES
 from dmmgan.windows import SPLITS, SplitConfig, make_windows, split_of
 
 
@@ -30,16 +31,35 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _reader_options(args: argparse.Namespace) -> dict:
+    """The reader options that `data info` and `data convert` pass to load_archive."""
+    options = {"joint_map": args.joint_map, "units": args.units, "scale": args.scale,
+               "up": None if args.up == "auto" else args.up, "subject": args.subject}
+    return {name: value for name, value in options.items() if value is not None}
+
+
 def _data_info(args: argparse.Namespace) -> None:
-    archive = load_archive(args.path)
+    archive = load_archive(args.path, **_reader_options(args))
     print(f"archive:   {archive.source}")
+    for note in archive.notes:
+        print(f"read:      {note}")
     print(f"skeleton:  {archive.skeleton.name} ({archive.skeleton.num_joints} joints)")
     print(f"frames:    {archive.num_frames:,} at {archive.fps:g} Hz "
           f"({archive.num_frames / archive.fps / 60:.1f} minutes) in {len(archive.sequences)} sequences")
     print(f"subjects:  {', '.join(archive.subjects)}")
     print(f"actions:   {', '.join(archive.actions)}")
-    for key in archive.sequences:  # an unknown subject is an error, not "0 windows"
-        split_of(key, SplitConfig())
+    config = SplitConfig()
+    unknown = [subject for subject in archive.subjects
+               if subject not in (*config.train_subjects, *config.test_subjects)]
+    if unknown and set(unknown) == set(archive.subjects):
+        # A recording of one's own (a BVH file's subject is its name): for prediction, not the splits.
+        print(f"windows:   none: the subjects {', '.join(unknown)} are in neither the train "
+              f"subjects ({', '.join(config.train_subjects)}) nor the test subjects "
+              f"({', '.join(config.test_subjects)}); `dmmgan data convert --subject S9` makes "
+              "them test data")
+        return
+    for key in archive.sequences:  # an unknown subject beside known ones is an error, not "0 windows"
+        split_of(key, config)
     for protocol in PROTOCOLS.values():
         counts = []
         for split in SPLITS:
@@ -51,6 +71,37 @@ def _data_info(args: argparse.Namespace) -> None:
                 counts.append(f"{split} 0")
         print(f"windows:   {protocol.name} ({protocol.fps:g} FPS, {protocol.observed_frames}->"
               f"{protocol.predicted_frames}, N={protocol.num_samples}): {'; '.join(counts)}")
+
+
+def _data_convert(args: argparse.Namespace) -> None:
+    from dmmgan.resample import resample_sequence
+
+    out = Path(args.out)
+    if out.suffix != ".npz":
+        raise SystemExit(f"dmmgan data convert: --out must be an .npz file, got {str(out)!r}")
+    if out.exists() and not args.force:
+        raise SystemExit(f"dmmgan data convert: {str(out)!r} exists; pass --force to replace it")
+    sequences = {}
+    for source in args.inputs:
+        archive = load_archive(source, **_reader_options(args))
+        print(f"{source}: {len(archive.sequences)} sequences, {archive.num_frames:,} frames at "
+              f"{archive.fps:g} Hz, {archive.skeleton.num_joints} joints ({archive.skeleton.name})")
+        for note in archive.notes:
+            print(f"  {note}")
+        for key, joints in archive.sequences.items():
+            if key in sequences:
+                raise DataError(f"sequence {key!r} comes from two inputs; give the files "
+                                "different names (or --subject)")
+            sequences[key] = resample_sequence(joints, archive.fps, args.fps)
+    converted = MotionArchive(sequences=sequences, fps=args.fps, skeleton=archive.skeleton,
+                              source=str(out))  # validates the resampled sequences
+    out.parent.mkdir(parents=True, exist_ok=True)
+    partial = out.with_name(f".{out.name}.partial")
+    with open(partial, "wb") as file:  # a file object: np.savez adds no second suffix
+        np.savez(file, **converted.sequences)
+    partial.replace(out)
+    print(f"wrote {out}: {len(converted.sequences)} sequences, {converted.num_frames:,} frames at "
+          f"{converted.fps:g} Hz ({converted.num_frames / converted.fps:.1f} s), metres, z up")
 
 
 def _realism_reference(archive: MotionArchive, protocol: Protocol,
@@ -208,7 +259,9 @@ def _visualize(args: argparse.Namespace) -> None:
     if args.key is not None:
         if args.key not in archive.sequences:
             raise ValueError(f"no sequence {args.key!r} in {archive.source!r}")
-        sequence = archive.sequences[args.key]
+        from dmmgan.resample import resample_sequence
+
+        sequence = resample_sequence(archive.sequences[args.key], archive.fps, protocol.source_fps)
         stop = args.start + (protocol.window_frames - 1) * protocol.frame_step + 1
         if args.start < 0 or stop > len(sequence):
             raise ValueError(f"sequence {args.key!r} has {len(sequence)} frames; a window from "
@@ -253,11 +306,33 @@ def build_parser() -> argparse.ArgumentParser:
         *args, formatter_class=formatter, parents=[threads] if kwargs.pop("computes", True) else [],
         **kwargs)
 
-    data = commands.add_parser("data", help="inspect motion data", computes=False)
+    data = commands.add_parser("data", help="inspect and convert motion data", computes=False)
     data_commands = data.add_subparsers(dest="data_command", required=True)
-    info = data_commands.add_parser("info", help="subjects, actions, frames and windows of an archive")
-    info.add_argument("path", help="an .npz motion archive, or 'synthetic'")
+    reading = argparse.ArgumentParser(add_help=False)  # how a BVH file is read
+    reading.add_argument("--joint-map",
+                         help="a TOML joint map ([joints] Hip = \"...\"), or a built-in map's name "
+                              "(default: picked from the joint names)")
+    reading.add_argument("--units", choices=list(UNITS),
+                         help="the file's length unit (cmu: 1/0.45 inch; default: guessed from the "
+                              "body's height, with a warning)")
+    reading.add_argument("--scale", type=float, help="metres per unit of the file, instead of --units")
+    reading.add_argument("--up", choices=["auto", *UP_AXES], default="auto",
+                         help="the file's up axis (auto: from the body)")
+    reading.add_argument("--subject", help="the sequences' subject (default: each file's name)")
+    info = data_commands.add_parser("info", parents=[reading],
+                                    help="subjects, actions, frames and windows of an archive")
+    info.add_argument("path", help="an .npz motion archive, a .bvh file or folder, or 'synthetic'")
     info.set_defaults(run=_data_info)
+    convert = data_commands.add_parser("convert", parents=[reading],
+                                       help="motion files (.bvh, .npz, ...) to one flat .npz archive")
+    convert.add_argument("inputs", nargs="+", metavar="IN",
+                         help="files or folders in a supported format (.bvh, .npz)")
+    convert.add_argument("--out", required=True, help="the flat archive to write (.npz)")
+    convert.add_argument("--fps", type=float, default=50.0,
+                         help="the archive's rate: the motion is resampled to it (the flat archive "
+                              "is read at 50 Hz)")
+    convert.add_argument("--force", action="store_true", help="replace --out if it exists")
+    convert.set_defaults(run=_data_convert)
 
     evaluate = commands.add_parser("evaluate", help="evaluate a baseline or a checkpoint")
     evaluate.add_argument("--method", choices=[*BASELINES, *METHODS],

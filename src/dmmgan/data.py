@@ -1,6 +1,6 @@
 """Motion archives: reading, validating and describing sequences of 3D joint positions.
 
-Two file formats are read:
+These sources are read (:data:`SUPPORTED_FORMATS`):
 
 - **The flat motion archive**: an ``.npz`` with one ``(T, J, 3)`` float array per sequence,
   keyed ``"Subject/Action trial"`` (for example ``"S9/Walking 1"``), in metres, z up. It is read
@@ -10,6 +10,9 @@ Two file formats are read:
   known format only (recognised by its ``positions_3d`` entry), and the 17 joints of
   :data:`~dmmgan.skeleton.H36M_32_TO_17` are selected. Only open such files from a source you
   trust.
+- **BVH motion capture**: a ``.bvh`` file, or a folder of them, through
+  :mod:`dmmgan.readers.bvh` (forward kinematics, the 17 joints by a joint map, metres, z up)
+  at the file's rate.
 
 ``"synthetic"`` instead of a path gives the embedded synthetic archive.
 """
@@ -34,8 +37,12 @@ _MAX_MEDIAN_BONE_METRES = 1.5
 _MIN_BONE_METRES = 1e-3
 
 
-SUPPORTED_FORMATS = ("the flat motion archive (an .npz of (T, J, 3) arrays keyed 'Subject/Action "
-                     "trial'), VideoPose3D's data_3d_h36m.npz, or 'synthetic'")
+SUPPORTED_FORMATS = (
+    "the flat motion archive (an .npz of (T, J, 3) arrays keyed 'Subject/Action trial')",
+    "VideoPose3D's data_3d_h36m.npz",
+    "BVH motion capture (a .bvh file or a folder of them)",
+    "'synthetic'",
+)
 
 
 class UpAxisWarning(UserWarning):
@@ -116,12 +123,14 @@ def _warn_if_not_z_up(name: str, joints: np.ndarray) -> None:
 
 @dataclass(frozen=True)
 class MotionArchive:
-    """Validated sequences ``{key: (T, J, 3) float32}`` at ``fps``, in metres, z up."""
+    """Validated sequences ``{key: (T, J, 3) float32}`` at ``fps``, in metres, z up.
+    ``notes``: how a reader made them (units, joint map, derived joints), for summaries."""
 
     sequences: dict[str, np.ndarray]
     fps: float
     skeleton: Skeleton
     source: str
+    notes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         validated = {key: validate_sequence(key, joints, self.skeleton)
@@ -145,20 +154,33 @@ def _natural(text: str) -> tuple:
     return tuple(int(part) if part.isdigit() else part for part in re.split(r"(\d+)", text))
 
 
-def load_archive(source: str | Path, *, skeleton: Skeleton = H36M_17, fps: float = 50.0,
-                 synthetic_seed: int = 0) -> MotionArchive:
-    """Read a motion archive from ``source``: a path, or ``"synthetic"``.
+def load_archive(source: str | Path, *, skeleton: Skeleton = H36M_17, fps: float | None = None,
+                 synthetic_seed: int = 0, **options) -> MotionArchive:
+    """Read a motion archive from ``source``: a path (see :data:`SUPPORTED_FORMATS`), or
+    ``"synthetic"``.
+
+    ``fps`` is the rate of an ``.npz`` archive, which does not store it (default 50 Hz); a BVH
+    file's rate is its own. ``options`` go to the reader of the format:
+    :func:`dmmgan.readers.bvh.read_bvh`'s ``joint_map``, ``units``, ``scale``, ``up`` and
+    ``subject`` for BVH; the other formats take none.
 
     >>> archive = load_archive("synthetic")
     >>> archive.skeleton.num_joints, archive.fps
     (17, 50.0)
     """
+    path = Path(source)
+    if path.suffix.lower() == ".bvh" or (path.is_dir() and str(source) != SYNTHETIC):
+        from dmmgan.readers.bvh import read_bvh_archive
+
+        return read_bvh_archive(path, skeleton=skeleton, fps=fps, **options)
+    if options:
+        raise TypeError(f"options {sorted(options)} are for BVH files; {str(source)!r} takes none")
+    fps = 50.0 if fps is None else fps
     if str(source) == SYNTHETIC:
         from dmmgan.synthetic import generate_synthetic_archive
 
         sequences = generate_synthetic_archive(seed=synthetic_seed, fps=fps)
         return MotionArchive(sequences=sequences, fps=fps, skeleton=skeleton, source=SYNTHETIC)
-    path = Path(source)
     if not path.is_file():
         raise FileNotFoundError(f"motion archive {str(path)!r} does not exist")
     if not zipfile.is_zipfile(path):
@@ -166,7 +188,7 @@ def load_archive(source: str | Path, *, skeleton: Skeleton = H36M_17, fps: float
             npy = file.read(6) == b"\x93NUMPY"
         what = ("holds a single array, not an .npz archive of sequences keyed 'Subject/Action "
                 "trial'" if npy else "is not an .npz archive")
-        raise DataError(f"{str(path)!r} {what}; supported: {SUPPORTED_FORMATS}")
+        raise DataError(f"{str(path)!r} {what}; supported: {'; '.join(SUPPORTED_FORMATS)}")
     try:
         with np.load(path, allow_pickle=False) as archive:
             if "positions_3d" in archive.files:
@@ -180,7 +202,7 @@ def load_archive(source: str | Path, *, skeleton: Skeleton = H36M_17, fps: float
         reason = ("it holds pickled (object) arrays, which dmmgan does not unpickle"
                   if "allow_pickle" in str(error) else str(error))
         raise DataError(f"{str(path)!r} is not a readable motion archive ({reason}); supported: "
-                        f"{SUPPORTED_FORMATS}") from error
+                        f"{'; '.join(SUPPORTED_FORMATS)}") from error
     if not sequences:
         raise DataError(f"{str(path)!r} holds no sequences")
     return MotionArchive(sequences=sequences, fps=fps, skeleton=skeleton, source=str(path))

@@ -11,7 +11,6 @@ the histories that are refused instead.
 
 from __future__ import annotations
 
-import math
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -27,6 +26,7 @@ from dmmgan.missing import MissingJointsWarning, fill_missing_joints
 from dmmgan.methods import build_model
 from dmmgan.protocols import Protocol
 from dmmgan.representation import Normalizer
+from dmmgan.resample import resample_history
 from dmmgan.skeleton import Skeleton
 
 
@@ -67,24 +67,6 @@ def decode_future(pose: torch.Tensor, hip: torch.Tensor, origin: torch.Tensor,
     root = hip * stats["hip_std"] + stats["hip_mean"] + origin[:, None, None]
     relative = (pose * stats["pose_std"] + stats["pose_mean"]).unflatten(-1, (-1, 3))
     return torch.cat([root[..., None, :], relative + root[..., None, :]], dim=-2)
-
-
-def resample_history(history: np.ndarray, fps: float, target_fps: float, frames: int) -> np.ndarray:
-    """The last ``frames`` frames at ``target_fps`` of ``history (B, T, J, 3)`` at ``fps``, by
-    linear interpolation in time, the last one at the history's last frame -> ``(B, frames, J, 3)``.
-    A history shorter than ``(frames - 1) / target_fps`` seconds is a ``ValueError``."""
-    if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps must be a positive number of frames a second, got {fps!r}")
-    duration = (history.shape[1] - 1) / fps
-    needed = (frames - 1) / target_fps
-    if duration + 1e-9 < needed:
-        raise ValueError(f"history covers {duration:g} s at {fps:g} FPS; the model needs "
-                         f"{needed:g} s ({frames} frames at {target_fps:g} FPS)")
-    position = (duration - needed + np.arange(frames) / target_fps) * fps  # in input frames
-    before = np.clip(np.floor(position + 1e-9).astype(int), 0, history.shape[1] - 1)
-    after = np.minimum(before + 1, history.shape[1] - 1)
-    weight = np.clip(position - before, 0.0, 1.0)[None, :, None, None]
-    return (1 - weight) * history[:, before] + weight * history[:, after]
 
 
 class Predictor:

@@ -1,5 +1,7 @@
 """Cutting archives into observed/predicted windows, and the train/validation/test splits.
 
+An archive at another rate than the protocol's source rate (``protocol.source_fps``, 50 Hz) is
+first resampled to it by linear interpolation (:func:`dmmgan.resample.resample_sequence`).
 Test windows follow ``EVALUATION.md``: for each test sequence (subsampled to the protocol's
 rate, phase 0), windows start at ``s = 0, t_obs, 2 t_obs, ...`` while
 ``s + t_obs + t_pred < T``. Training windows start every ``train_stride`` model frames and,
@@ -18,6 +20,7 @@ import numpy as np
 
 from dmmgan.data import DataError, MotionArchive, parse_key
 from dmmgan.protocols import Protocol
+from dmmgan.resample import resample_sequence
 from dmmgan.skeleton import Skeleton
 
 TRAIN_SUBJECTS = ("S1", "S5", "S6", "S7", "S8")
@@ -52,7 +55,8 @@ class WindowSet:
 
     ``buffer`` is ``(F, J, 3)``: every (subsampled) sequence end to end. Window ``i`` is
     ``buffer[offsets[i] : offsets[i] + window_frames]``. ``keys[i]`` and ``starts[i]`` give its
-    sequence and its first frame in the source (50 Hz) sequence. ``skeleton`` is the archive's
+    sequence and its first frame in the source sequence at ``protocol.source_fps`` (50 Hz; an
+    archive at another rate is resampled to it first). ``skeleton`` is the archive's
     (:func:`make_windows` sets it); the realism metrics of evaluation need it.
     """
 
@@ -103,16 +107,12 @@ def make_windows(archive: MotionArchive, protocol: Protocol, split: str,
     """Cut the ``split`` ("train", "val" or "test") of ``archive`` into windows."""
     if split not in SPLITS:
         raise ValueError(f"unknown split {split!r}; valid: {', '.join(SPLITS)}")
-    if archive.fps != protocol.source_fps:
-        raise DataError(
-            f"protocol {protocol.name!r} expects {protocol.source_fps:g} Hz data, but the archive "
-            f"{archive.source!r} is at {archive.fps:g} Hz"
-        )
     step, length = protocol.frame_step, protocol.window_frames
     pieces, offsets, keys, starts, skipped = [], [], [], [], []
     total = 0
     for key, joints in archive.sequences.items():
         sequence_split = split_of(key, config)
+        joints = resample_sequence(joints, archive.fps, protocol.source_fps)
         if (sequence_split == "test") != (split == "test"):
             continue
         first, last = 0, len(joints)
