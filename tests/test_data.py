@@ -163,11 +163,17 @@ def test_empty_archive(tmp_path) -> None:
         load_archive(path)
 
 
-def test_fps_mismatch(sequences_for) -> None:
+def test_an_archive_at_another_rate_is_resampled(sequences_for) -> None:
     sequences = sequences_for(H36M_17, lengths={"S9/Walking 1": 300})
     archive = MotionArchive(sequences=sequences, fps=25.0, skeleton=H36M_17, source="memory")
-    with pytest.raises(DataError, match="expects 50 Hz data.*at 25 Hz"):
-        make_windows(archive, DLOW, "test")
+    windows = make_windows(archive, DLOW, "test")
+    joints = sequences["S9/Walking 1"]
+    assert len(windows.buffer) == 599  # 299 / 25 s at 50 Hz
+    np.testing.assert_allclose(windows.buffer[::2], joints, atol=1e-6)  # the 25 Hz frames
+    np.testing.assert_allclose(windows.buffer[1::2], (joints[:-1] + joints[1:]) / 2, atol=1e-6)
+    assert len(windows) == len(make_windows(MotionArchive(
+        sequences={"S9/Walking 1": windows.buffer}, fps=50.0, skeleton=H36M_17, source="memory"),
+        DLOW, "test"))
 
 
 # --- windows -------------------------------------------------------------------------------------
@@ -408,9 +414,13 @@ def test_clear_messages_for_foreign_files_units_and_subjects(tmp_path, synthetic
     from dmmgan.data import DataError, load_archive, validate_joints
     from dmmgan.skeleton import H36M_17
 
+    c3d = tmp_path / "walk.c3d"
+    c3d.write_text("HEADER")
+    with pytest.raises(DataError, match="not an .npz archive; supported: the flat motion archive"):
+        load_archive(c3d)
     bvh = tmp_path / "walk.bvh"
     bvh.write_text("HIERARCHY\nROOT Hips\n")
-    with pytest.raises(DataError, match="not an .npz archive; supported: the flat motion archive"):
+    with pytest.raises(DataError, match="walk.bvh' has no MOTION section"):
         load_archive(bvh)
     walk = synthetic_archive.sequences["S9/Walking 1"][:20]
     with pytest.raises(DataError, match=r"centimetres.*divide by 100\)"):
@@ -427,8 +437,13 @@ def test_clear_messages_for_foreign_files_units_and_subjects(tmp_path, synthetic
         make_windows(load_archive(only_train), get_protocol("dmmgan"), "test")
     unknown = tmp_path / "unknown.npz"
     np.savez(unknown, **{"S42/Walking 1": synthetic_archive.sequences["S9/Walking 1"]})
+    main(["data", "info", str(unknown)])  # one's own recording: no windows, and why
+    assert "windows:   none: the subjects S42 are in neither the train" in capsys.readouterr().out
+    mixed = tmp_path / "mixed.npz"
+    np.savez(mixed, **{"S42/Walking 1": synthetic_archive.sequences["S9/Walking 1"],
+                       "S9/Walking 1": synthetic_archive.sequences["S9/Walking 1"]})
     with pytest.raises(SystemExit) as exit_info:
-        main(["data", "info", str(unknown)])
+        main(["data", "info", str(mixed)])
     assert exit_info.value.code == 1 and "S42" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exit_info:
         main(["--version"])

@@ -14,8 +14,7 @@ What is read, and how:
   channels composed in the order they are listed (``Zrotation Xrotation Yrotation`` is
   ``Rz @ Rx @ Ry``, degrees). The translation is the ``OFFSET``, with each axis that has a
   position channel replaced by that channel's value (a root's ``Xposition`` is where it is).
-- **Rate**: ``1 / Frame Time``, rounded to a whole rate when the written time is that rate to
-  its printed precision (``0.008333`` is 120 Hz).
+- **Rate**: ``1 / Frame Time``, or the whole rate within 0.01% of it (``0.008333`` is 120 Hz).
 - **Up axis**: found from the body (the top of the head above the feet), or given (``up=``);
   the motion is then turned so that it is z, by a proper rotation (no mirroring): y up is
   ``(x, y, z) -> (x, -z, y)``.
@@ -82,17 +81,13 @@ class BvhFile:
     channels: tuple[tuple[str, ...], ...]
     first_channel: tuple[int, ...]
     frame_time: float
-    frame_time_text: str
     motion: np.ndarray  # (T, C)
 
     @property
     def fps(self) -> float:
-        """``1 / frame_time``, or the whole rate whose frame time rounds to the written one."""
-        written = re.fullmatch(r"\d*\.(\d+)", self.frame_time_text)
+        """``1 / frame_time``, or the whole rate within 0.01% of it (``0.008333`` is 120 Hz)."""
         rate = round(1 / self.frame_time)
-        if written and rate > 0 and abs(1 / rate - self.frame_time) <= 0.5 * 10.0 ** -len(written[1]):
-            return float(rate)
-        return 1 / self.frame_time
+        return float(rate) if rate > 0 and abs(rate * self.frame_time - 1) < 1e-4 else 1 / self.frame_time
 
     def ancestors(self, name: str) -> list[str]:
         """The joints above ``name`` in the hierarchy, the root first."""
@@ -212,7 +207,6 @@ def parse_bvh(path: str | Path) -> BvhFile:
     return BvhFile(path=str(path), names=tuple(names), parents=tuple(parents),
                    offsets=np.array(offsets, dtype=np.float64), channels=tuple(channels),
                    first_channel=tuple(first_channel), frame_time=frame_time,
-                   frame_time_text=header["Frame Time"],
                    motion=values.reshape(frames, channel_count))
 
 
@@ -401,7 +395,7 @@ def read_bvh_archive(source: str | Path, *, skeleton: Skeleton = H36M_17,
                         "leave fps= out for a BVH source")
     sequences = {motion.key: resample_sequence(motion.joints, motion.fps, rate) for motion in motions}
     names = ", ".join(file.name for file in files[:5]) + (", ..." if len(files) > 5 else "")
-    notes = [f"read: {len(files)} BVH file(s) ({names}) at {rate:g} Hz"]
+    notes = [f"{len(files)} BVH file{'s' if len(files) > 1 else ''} ({names}) at {rate:g} Hz"]
     if any(motion.fps != rate for motion in motions):
         notes.append(f"resampled to {rate:g} Hz: the files at "
                      + ", ".join(sorted({f"{motion.fps:g}" for motion in motions if motion.fps != rate}))
