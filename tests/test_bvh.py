@@ -282,10 +282,47 @@ RWrist = "hand_r"
 """
 
 
+def _renamed(body: list, names: dict[str, str]) -> list:
+    """``body`` with its joints renamed by ``names`` (an end site follows its joint)."""
+    def rename(name):
+        if name is None:
+            return None
+        joint = name.removesuffix("_End")
+        return names.get(joint, joint) + name[len(joint):]
+    return [(rename(name), rename(parent), offset) for name, parent, offset in body]
+
+
 def _renamed_body() -> list:
-    rename = lambda name: name and (UNREAL_NAMES.get(name.removesuffix("_End"), name.removesuffix("_End"))
-                                    + ("_End" if name.endswith("_End") else ""))
-    return [(rename(name), rename(parent), offset) for name, parent, offset in CMU_BODY]
+    return _renamed(CMU_BODY, UNREAL_NAMES)
+
+
+ASF_NAMES = {"Hips": "root", "LeftUpLeg": "lfemur", "LeftLeg": "ltibia", "LeftFoot": "lfoot",
+             "RightUpLeg": "rfemur", "RightLeg": "rtibia", "RightFoot": "rfoot", "Neck": "lowerneck",
+             "Head": "head", "LeftArm": "lhumerus", "LeftForeArm": "lradius", "LeftHand": "lwrist",
+             "RightArm": "rhumerus", "RightForeArm": "rradius", "RightHand": "rwrist"}
+# Joint-named: LeftShoulder is the shoulder joint here, the collar bone being LeftCollar.
+BIOVISION_NAMES = {"LeftUpLeg": "LeftHip", "LeftLeg": "LeftKnee", "LeftFoot": "LeftAnkle",
+                   "RightUpLeg": "RightHip", "RightLeg": "RightKnee", "RightFoot": "RightAnkle",
+                   "LeftShoulder": "LeftCollar", "LeftArm": "LeftShoulder", "LeftForeArm": "LeftElbow",
+                   "LeftHand": "LeftWrist", "RightShoulder": "RightCollar", "RightArm": "RightShoulder",
+                   "RightForeArm": "RightElbow", "RightHand": "RightWrist"}
+
+
+@pytest.mark.parametrize("names, picked", [(ASF_NAMES, "cmu-asf"), (BIOVISION_NAMES, "biovision")])
+def test_the_other_built_in_maps_are_picked_from_the_names(tmp_path, names, picked) -> None:
+    root = _walk(3)
+    motion = read_bvh(write_bvh(tmp_path / "x.bvh", _renamed(CMU_BODY, names), root, unit=0.01),
+                      units="cm")
+    assert f"joint map {picked} (picked from the joint names)" in motion.notes[2]
+    np.testing.assert_allclose(motion.joints, _expected_rest(root), atol=1e-5)
+
+
+def test_the_rate_is_a_whole_rate_only_when_the_frame_time_is_one(tmp_path) -> None:
+    text = TWO_JOINTS.format(root_rotations="Zrotation Xrotation Yrotation",
+                             a_channels="3 Zrotation Xrotation Yrotation", values="1 2 3 0 0 0 0 0 0")
+    for written, fps in [("0.008333", 120.0), ("0.016667", 60.0), ("0.04", 25.0), ("0.03", 100 / 3)]:
+        (tmp_path / "rate.bvh").write_text(text.replace("0.0333333", written))
+        assert parse_bvh(tmp_path / "rate.bvh").fps == pytest.approx(fps, rel=1e-12)
 
 
 def test_a_users_toml_joint_map(tmp_path) -> None:
@@ -418,6 +455,6 @@ def test_an_unknown_format_lists_the_supported_ones(tmp_path) -> None:
     path.write_bytes(b"\x02\x50not a zip")
     with pytest.raises(DataError, match="not an .npz archive; supported: .*; BVH motion capture"):
         load_archive(path)
-    with pytest.raises(TypeError, match=r"options \['units'\] are for BVH files"):
+    with pytest.raises(ValueError, match=r"options \['units'\] are for BVH files"):
         load_archive("synthetic", units="cm")
     assert SplitConfig().test_subjects == ("S9", "S11") and math.isclose(UNITS["cmu"], 0.056444, rel_tol=1e-4)

@@ -174,7 +174,7 @@ def load_archive(source: str | Path, *, skeleton: Skeleton = H36M_17, fps: float
 
         return read_bvh_archive(path, skeleton=skeleton, fps=fps, **options)
     if options:
-        raise TypeError(f"options {sorted(options)} are for BVH files; {str(source)!r} takes none")
+        raise ValueError(f"options {sorted(options)} are for BVH files; {str(source)!r} takes none")
     fps = 50.0 if fps is None else fps
     if str(source) == SYNTHETIC:
         from dmmgan.synthetic import generate_synthetic_archive

@@ -41,7 +41,7 @@ import numpy as np
 
 from dmmgan.data import DataError, MotionArchive
 from dmmgan.readers.joint_maps import (BUILTIN_MAPS, JointMap, load_joint_map, map_joints,
-                                       normalise_name, pick_joint_map)
+                                       pick_joint_map, resolve_name)
 from dmmgan.resample import resample_sequence
 from dmmgan.skeleton import H36M_17, Skeleton
 
@@ -186,6 +186,8 @@ def parse_bvh(path: str | Path) -> BvhFile:
     header = {}
     for key in ("Frames", "Frame Time"):
         number += 1
+        while number <= len(lines) and not lines[number - 1].strip():
+            number += 1
         if number > len(lines) or not lines[number - 1].strip().startswith(key + ":"):
             raise fail(f"expected '{key}:' after MOTION")
         header[key] = lines[number - 1].split(":", 1)[1].strip()
@@ -252,9 +254,17 @@ def up_rotation(up: str) -> np.ndarray:
     return np.array(_TO_Z_UP[up], dtype=np.float64)
 
 
+def _require(skeleton: Skeleton, names: Sequence[str], what: str, option: str) -> None:
+    lacking = [name for name in names if name not in skeleton.joint_names]
+    if lacking:
+        raise DataError(f"skeleton {skeleton.name!r} has no joint(s) {', '.join(lacking)}, which "
+                        f"finding {what} needs; give {option}")
+
+
 def detect_up(joints: np.ndarray, skeleton: Skeleton) -> str:
     """The signed axis (``"y"``, ``"-z"``, ...) along which the top of the head is furthest
     above the feet, over the frames of ``joints (T, J, 3)``."""
+    _require(skeleton, ("LFoot", "RFoot", "Head"), "the up axis", "up=")
     names = skeleton.joint_names
     feet = (joints[:, names.index("LFoot")] + joints[:, names.index("RFoot")]) / 2
     body = np.median(joints[:, names.index("Head")] - feet, axis=0)  # (3,)
@@ -265,6 +275,8 @@ def detect_up(joints: np.ndarray, skeleton: Skeleton) -> str:
 def body_chain_length(joints: np.ndarray, skeleton: Skeleton) -> float:
     """Median over frames of ankle-knee-hip + pelvis-thorax-head top (left leg), in the
     joints' units: about :data:`_CHAIN_OF_HEIGHT` of the person's height."""
+    _require(skeleton, ("LFoot", "LKnee", "LHip", "Hip", "Thorax", "Head"), "the length unit",
+             "units= or scale=")
     index = skeleton.joint_names.index
     chain = [index(name) for name in ("LFoot", "LKnee", "LHip", "Hip", "Thorax", "Head")]
     lengths = np.linalg.norm(np.diff(joints[:, chain], axis=1), axis=-1)  # (T, 5)
@@ -333,10 +345,9 @@ def read_bvh(path: str | Path, *, skeleton: Skeleton = H36M_17,
     source = repr(bvh.path)
     positions = forward_kinematics(bvh)
     chosen, how = _joint_map(joint_map, bvh.names, skeleton)
-    thorax = chosen.sources.get("Thorax", ())
-    thorax_name = next((name for name in bvh.names
-                        if any(normalise_name(name) == normalise_name(c) for c in thorax)), None)
-    spine = bvh.ancestors(thorax_name) if thorax_name else []
+    thorax = next(filter(None, (resolve_name(bvh.names, name)
+                                for name in chosen.sources.get("Thorax", ()))), None)
+    spine = bvh.ancestors(thorax) if thorax else []  # the root and the back, for the Spine rule
     mapped = map_joints({name: positions[:, j] for j, name in enumerate(bvh.names)}, chosen,
                         skeleton=skeleton, spine=spine)
     joints = mapped.joints
@@ -361,7 +372,8 @@ def read_bvh(path: str | Path, *, skeleton: Skeleton = H36M_17,
     turned = "" if up == "z" else ", turned to z up"
     notes = (f"up axis: {up} ({'found from the body' if detected else 'given'}){turned}",
              unit_note, *mapped.describe(f"{chosen.name} ({how})"))
-    return BvhMotion(key=f"{subject or stem}/{stem}", joints=joints * scale, fps=bvh.fps, notes=notes)
+    return BvhMotion(key=f"{subject or stem}/{stem}", joints=(joints * scale).astype(np.float32),
+                     fps=bvh.fps, notes=notes)
 
 
 def bvh_files(path: str | Path) -> list[Path]:

@@ -129,7 +129,7 @@ def load_joint_map(path: str | Path, *, skeleton: Skeleton = H36M_17) -> JointMa
     return joint_map
 
 
-def _resolve(names: Sequence[str], wanted: str) -> str | None:
+def resolve_name(names: Sequence[str], wanted: str) -> str | None:
     """The source name among ``names`` that ``wanted`` means (exact, else normalised), or None."""
     if wanted in names:
         return wanted
@@ -142,7 +142,7 @@ def _resolve(names: Sequence[str], wanted: str) -> str | None:
 def _missing_targets(joint_map: JointMap, names: Sequence[str], skeleton: Skeleton) -> list[str]:
     """Targets of ``skeleton`` that ``joint_map`` neither finds in ``names`` nor derives."""
     found = {target for target, candidates in joint_map.sources.items()
-             if any(_resolve(names, candidate) for candidate in candidates)}
+             if any(resolve_name(names, candidate) for candidate in candidates)}
     return [target for target in skeleton.joint_names if target not in found and target not in RULES]
 
 
@@ -239,7 +239,7 @@ def map_joints(positions: Mapping[str, np.ndarray], joint_map: JointMap, *,
     joints, sources, derived = {}, {}, {}
     for target in skeleton.joint_names:
         candidates = joint_map.sources.get(target, ())
-        found = next((name for name in (_resolve(names, c) for c in candidates) if name), None)
+        found = next((name for name in (resolve_name(names, c) for c in candidates) if name), None)
         if found is not None:
             joints[target], sources[target] = np.asarray(positions[found], dtype=np.float64), found
         elif candidates and target not in RULES:
@@ -249,7 +249,7 @@ def map_joints(positions: Mapping[str, np.ndarray], joint_map: JointMap, *,
     spine_names = joint_map.spine or tuple(spine)
     spine_points = []
     for name in spine_names:
-        resolved = _resolve(names, name)
+        resolved = resolve_name(names, name)
         if resolved is None:
             raise DataError(f"joint map {joint_map.name!r} lists spine joint {name!r}, which the "
                             f"source does not have; its joints: {', '.join(names)}")
