@@ -47,26 +47,36 @@ CMU_BODY = [
 CMU_REST = {
     "Hip": (0, 0, -0.08), "LHip": (0.10, 0, -0.08), "LKnee": (0.10, 0, -0.52), "LFoot": (0.10, 0, -0.94),
     "RHip": (-0.10, 0, -0.08), "RKnee": (-0.10, 0, -0.52), "RFoot": (-0.10, 0, -0.94),
-    # Spine: halfway along Hip (-0.08) .. Thorax (0.45), 0.53 m: 0.185 m up from the root.
-    "Spine": (0, 0, 0.185), "Thorax": (0, 0, 0.45),
-    # Nose: halfway from the thorax to the head top (0.26 m), a third of that forward (-y).
-    "Nose": (0, -0.26 / 3, 0.58), "Head": (0, 0, 0.71),
+    # Thorax: Neck1 (CMU's Neck is at the top of the chest, below the shoulder joints).
+    # Spine: halfway along Hip (-0.08) .. Thorax (0.50), 0.58 m: 0.21 m up from the root.
+    "Spine": (0, 0, 0.21), "Thorax": (0, 0, 0.50),
+    # Nose: halfway from the thorax to the head top (0.21 m), a third of that forward (-y).
+    "Nose": (0, -0.07, 0.605), "Head": (0, 0, 0.71),
     "LShoulder": (0.17, 0, 0.42), "LElbow": (0.45, 0, 0.42), "LWrist": (0.70, 0, 0.42),
     "RShoulder": (-0.17, 0, 0.42), "RElbow": (-0.45, 0, 0.42), "RWrist": (-0.70, 0, 0.42),
 }
 ROTATIONS = ("Zrotation", "Xrotation", "Yrotation")
 
 
+def _one_neck_joint(body: list) -> list:
+    """``body`` without Neck1: its Neck 5 cm higher (where Neck1 was), at the thorax."""
+    one = []
+    for name, parent, offset in body:
+        if name == "Neck1":
+            continue
+        one.append((name, "Neck" if parent == "Neck1" else parent,
+                    (0, 0, 0.25) if name == "Neck" else offset))
+    return one
+
+
 def _mixamo_body() -> list:
     """CMU_BODY renamed as Mixamo names it: no hip or lower-back bones, three spine joints."""
     renamed = {"Spine": "Spine1", "Spine1": "Spine2", "LowerBack": "Spine", "Head_End": "HeadTop_End"}
     body = []
-    for name, parent, offset in CMU_BODY:
-        if name in ("LHipJoint", "RHipJoint", "Neck1"):
+    for name, parent, offset in _one_neck_joint(CMU_BODY):
+        if name in ("LHipJoint", "RHipJoint"):
             continue
-        parent = {"LHipJoint": "Hips", "RHipJoint": "Hips", "Neck1": "Neck"}.get(parent, parent)
-        if name == "Head":
-            offset = (0, 0, 0.10)  # Neck1's 5 cm and Head's
+        parent = {"LHipJoint": "Hips", "RHipJoint": "Hips"}.get(parent, parent)
         body.append((f"mixamorig:{renamed.get(name, name)}",
                      parent and f"mixamorig:{renamed.get(parent, parent)}", offset))
     body.append(("mixamorig:HeadTop_End_End", "mixamorig:HeadTop_End", (0, 0, 0.02)))
@@ -219,7 +229,7 @@ def test_a_cmu_file_maps_to_the_17_joints_in_metres_z_up(tmp_path, y_up) -> None
     notes = "\n".join(motion.notes)
     assert f"up axis: {'y' if y_up else 'z'} (found from the body)" in notes
     assert "joint map cmu (picked from the joint names)" in notes and "LKnee=LeftLeg" in notes
-    assert "LHip=LeftUpLeg" in notes and "Head=Head_End" in notes and "Thorax=Neck" in notes
+    assert "LHip=LeftUpLeg" in notes and "Head=Head_End" in notes and "Thorax=Neck1," in notes
     assert "Hip (midpoint of LHip and RHip)" in notes and "Nose (" in notes and "Spine (" in notes
 
 
@@ -230,7 +240,7 @@ def test_a_mixamo_file_maps_through_its_prefixed_names(tmp_path) -> None:
     assert motion.key == "S9/jump"
     np.testing.assert_allclose(motion.joints, _expected_rest(root), atol=1e-5)
     assert "joint map mixamo (picked from the joint names)" in motion.notes[2]
-    assert "Head=mixamorig:HeadTop_End" in motion.notes[2]
+    assert "Head=mixamorig:HeadTop_End" in motion.notes[2] and "Thorax=mixamorig:Neck," in motion.notes[2]
 
 
 def test_derived_joints_follow_a_bent_knee_and_spine(tmp_path) -> None:
@@ -243,11 +253,11 @@ def test_derived_joints_follow_a_bent_knee_and_spine(tmp_path) -> None:
     joints = read_bvh(path, units="cmu", up="y").joints[1] - root[1]
     names = H36M_17.joint_names
     np.testing.assert_allclose(joints[names.index("LFoot")], [0.10, 0.42, -0.52], atol=1e-5)
-    # Spine at 0.10 m up; above it the back lies forward: Spine1 0.15 m, Neck 0.35 m forward.
-    np.testing.assert_allclose(joints[names.index("Thorax")], [0, -0.35, 0.10], atol=1e-5)
-    # The chain Hip (-0.08 m) .. Spine (0.10 m) is 0.18 m of its 0.53 m; halfway (0.265 m) is
-    # 0.085 m along the forward part, not the straight midpoint of Hip and Thorax (0, -0.175, 0.01).
-    np.testing.assert_allclose(joints[names.index("Spine")], [0, -0.085, 0.10], atol=1e-5)
+    # Spine at 0.10 m up; above it the back lies forward: Spine1 0.15 m, Neck1 0.40 m forward.
+    np.testing.assert_allclose(joints[names.index("Thorax")], [0, -0.40, 0.10], atol=1e-5)
+    # The chain Hip (-0.08 m) .. Spine (0.10 m) is 0.18 m of its 0.58 m; halfway (0.29 m) is
+    # 0.11 m along the forward part, not the straight midpoint of Hip and Thorax (0, -0.2, 0.01).
+    np.testing.assert_allclose(joints[names.index("Spine")], [0, -0.11, 0.10], atol=1e-5)
 
 
 def test_point_along_chain_follows_the_bends() -> None:
@@ -259,11 +269,11 @@ def test_point_along_chain_follows_the_bends() -> None:
 
 UNREAL_NAMES = {"Hips": "pelvis", "LeftUpLeg": "thigh_l", "LeftLeg": "calf_l", "LeftFoot": "foot_l",
                 "RightUpLeg": "thigh_r", "RightLeg": "calf_r", "RightFoot": "foot_r",
-                "Spine": "spine_01", "Spine1": "spine_02", "Neck": "neck_01", "Head": "head",
+                "Spine": "spine_01", "Spine1": "spine_02", "Neck1": "neck_02", "Head": "head",
                 "LeftArm": "upperarm_l", "LeftForeArm": "lowerarm_l", "LeftHand": "hand_l",
                 "RightArm": "upperarm_r", "RightForeArm": "lowerarm_r", "RightHand": "hand_r"}
 USER_MAP = """
-spine = ["spine_01", "spine_02"]
+spine = ["spine_01", "spine_02", "Neck"]
 [joints]
 LHip = "thigh_l"
 LKnee = "calf_l"
@@ -271,7 +281,7 @@ LFoot = "foot_l"
 RHip = "thigh_r"
 RKnee = "calf_r"
 RFoot = "foot_r"
-Thorax = "neck_01"
+Thorax = "neck_02"
 Head = "head_End"
 LShoulder = "upperarm_l"
 LElbow = "lowerarm_l"
@@ -298,6 +308,7 @@ def _renamed_body() -> list:
 
 ASF_NAMES = {"Hips": "root", "LeftUpLeg": "lfemur", "LeftLeg": "ltibia", "LeftFoot": "lfoot",
              "RightUpLeg": "rfemur", "RightLeg": "rtibia", "RightFoot": "rfoot", "Neck": "lowerneck",
+             "Neck1": "upperneck",
              "Head": "head", "LeftArm": "lhumerus", "LeftForeArm": "lradius", "LeftHand": "lwrist",
              "RightArm": "rhumerus", "RightForeArm": "rradius", "RightHand": "rwrist"}
 # Joint-named: LeftShoulder is the shoulder joint here, the collar bone being LeftCollar.
@@ -308,11 +319,11 @@ BIOVISION_NAMES = {"LeftUpLeg": "LeftHip", "LeftLeg": "LeftKnee", "LeftFoot": "L
                    "RightForeArm": "RightElbow", "RightHand": "RightWrist"}
 
 
-@pytest.mark.parametrize("names, picked", [(ASF_NAMES, "cmu-asf"), (BIOVISION_NAMES, "biovision")])
-def test_the_other_built_in_maps_are_picked_from_the_names(tmp_path, names, picked) -> None:
+@pytest.mark.parametrize("body, names, picked", [(CMU_BODY, ASF_NAMES, "cmu-asf"),
+                                               (_one_neck_joint(CMU_BODY), BIOVISION_NAMES, "biovision")])
+def test_the_other_built_in_maps_are_picked_from_the_names(tmp_path, body, names, picked) -> None:
     root = _walk(3)
-    motion = read_bvh(write_bvh(tmp_path / "x.bvh", _renamed(CMU_BODY, names), root, unit=0.01),
-                      units="cm")
+    motion = read_bvh(write_bvh(tmp_path / "x.bvh", _renamed(body, names), root, unit=0.01), units="cm")
     assert f"joint map {picked} (picked from the joint names)" in motion.notes[2]
     np.testing.assert_allclose(motion.joints, _expected_rest(root), atol=1e-5)
 

@@ -30,10 +30,12 @@ are all there; a BVH joint's position is where its bone starts):
   top of the head.
 - ``cmu``: the CMU mocap BVH conversions (``Hips``, ``LHipJoint``, ``LeftUpLeg``, ...,
   ``LowerBack``, ``Spine``, ``Spine1``, ``Neck``, ``Neck1``, ``Head``): as ``mixamo``, with
-  ``Head``'s end site (``Head_End``) as the top of the head. ``LHipJoint`` is the short bone
+  ``Head``'s end site (``Head_End``) as the top of the head, and ``Neck1`` as the thorax:
+  their ``Neck`` starts at the top of the chest, below the shoulder joints, while Human3.6M's
+  thorax is some centimetres above them, as ``Neck1`` is. ``LHipJoint`` is the short bone
   from the root to the hip; its child ``LeftUpLeg`` is the hip joint.
 - ``cmu-asf``: bone-named conversions of CMU's ASF/AMC files (``lfemur``, ``ltibia``,
-  ``lfoot``, ``lhumerus``, ``lradius``, ``lwrist``, ``lowerneck``, ``head``).
+  ``lfoot``, ``lhumerus``, ``lradius``, ``lwrist``, ``upperneck`` as the thorax, ``head``).
 - ``biovision``: joint-named skeletons (``LeftHip``, ``LeftKnee``, ``LeftAnkle``,
   ``LeftShoulder``, ``LeftElbow``, ``LeftWrist``, ``Neck``, ``Head``; ``LeftCollar`` is the
   collar bone).
@@ -98,10 +100,10 @@ BUILTIN_MAPS: dict[str, JointMap] = {
     "mixamo": JointMap("mixamo", {**_limbs("UpLeg", "Leg", "Foot", "Arm", "ForeArm", "Hand"),
                                   "Thorax": ("Neck",), "Head": ("HeadTop_End",)}),
     "cmu": JointMap("cmu", {**_limbs("UpLeg", "Leg", "Foot", "Arm", "ForeArm", "Hand"),
-                            "Thorax": ("Neck",), "Head": ("Head_End",)}),
+                            "Thorax": ("Neck1", "Neck"), "Head": ("Head_End",)}),
     "cmu-asf": JointMap("cmu-asf", {**_limbs("femur", "tibia", "foot", "humerus", "radius", "wrist",
                                              left="l", right="r"),
-                                    "Thorax": ("lowerneck",), "Head": ("head_End",)}),
+                                    "Thorax": ("upperneck", "lowerneck"), "Head": ("head_End",)}),
     "biovision": JointMap("biovision", {**_limbs("Hip", "Knee", "Ankle", "Shoulder", "Elbow", "Wrist"),
                                         "Thorax": ("Neck",), "Head": ("Head_End",)}),
 }
