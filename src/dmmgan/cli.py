@@ -97,9 +97,12 @@ def _data_convert(args: argparse.Namespace) -> None:
                               source=str(out))  # validates the resampled sequences
     out.parent.mkdir(parents=True, exist_ok=True)
     partial = out.with_name(f".{out.name}.partial")
-    with open(partial, "wb") as file:  # a file object: np.savez adds no second suffix
-        np.savez(file, **converted.sequences)
-    partial.replace(out)
+    try:
+        with open(partial, "wb") as file:  # a file object: np.savez adds no second suffix
+            np.savez(file, **converted.sequences)
+        partial.replace(out)
+    finally:
+        partial.unlink(missing_ok=True)
     print(f"wrote {out}: {len(converted.sequences)} sequences, {converted.num_frames:,} frames at "
           f"{converted.fps:g} Hz ({converted.num_frames / converted.fps:.1f} s), metres, z up")
 
@@ -329,8 +332,8 @@ def build_parser() -> argparse.ArgumentParser:
                          help="files or folders in a supported format (.bvh, .npz)")
     convert.add_argument("--out", required=True, help="the flat archive to write (.npz)")
     convert.add_argument("--fps", type=float, default=50.0,
-                         help="the archive's rate: the motion is resampled to it (the flat archive "
-                              "is read at 50 Hz)")
+                         help="the archive's rate: the motion is resampled to it (the commands "
+                              "read a flat archive at 50 Hz; another rate needs load_archive(path, fps=F))")
     convert.add_argument("--force", action="store_true", help="replace --out if it exists")
     convert.set_defaults(run=_data_convert)
 
