@@ -16,6 +16,8 @@ from dmmgan.config import VARIANTS
 from dmmgan.data import DataError, MotionArchive, load_archive
 from dmmgan.methods import METHODS
 from dmmgan.protocols import PROTOCOLS, Protocol, get_protocol
+from dmmgan.readers.zed import COORDINATE_SYSTEMS as ZED_COORDINATE_SYSTEMS
+from dmmgan.readers.zed import UNITS as ZED_UNITS
 from dmmgan.windows import SPLITS, SplitConfig, make_windows, split_of
 
 
@@ -31,7 +33,9 @@ def _positive_int(text: str) -> int:
 
 
 def _data_info(args: argparse.Namespace) -> None:
-    archive = load_archive(args.path)
+    archive = load_archive(args.path, fps=args.fps, subject=args.subject, units=args.units,
+                           coordinate_system=args.coordinate_system,
+                           confidence_threshold=args.confidence_threshold)
     print(f"archive:   {archive.source}")
     print(f"skeleton:  {archive.skeleton.name} ({archive.skeleton.num_joints} joints)")
     print(f"frames:    {archive.num_frames:,} at {archive.fps:g} Hz "
@@ -256,7 +260,18 @@ def build_parser() -> argparse.ArgumentParser:
     data = commands.add_parser("data", help="inspect motion data", computes=False)
     data_commands = data.add_subparsers(dest="data_command", required=True)
     info = data_commands.add_parser("info", help="subjects, actions, frames and windows of an archive")
-    info.add_argument("path", help="an .npz motion archive, or 'synthetic'")
+    info.add_argument("path", help="an .npz motion archive, a .csv, a ZED body-tracking .json, "
+                                   "or 'synthetic'")
+    info.add_argument("--fps", type=float,
+                      help="the rate of an .npz or a .csv without a time column; the rate to "
+                           "resample a timestamped .csv or .json to (default: its own)")
+    info.add_argument("--subject", help=".csv, .json: the sequences' subject (default S9, a test subject)")
+    zed = info.add_argument_group("ZED body tracking (.json): as the SDK's InitParameters were set")
+    zed.add_argument("--units", choices=list(ZED_UNITS), help="coordinate_units (default MILLIMETER)")
+    zed.add_argument("--coordinate-system", choices=list(ZED_COORDINATE_SYSTEMS),
+                     help="coordinate_system (default IMAGE)")
+    zed.add_argument("--confidence-threshold", type=float,
+                     help="keypoints of lower confidence (0-100) are missing, and filled (default 0)")
     info.set_defaults(run=_data_info)
 
     evaluate = commands.add_parser("evaluate", help="evaluate a baseline or a checkpoint")

@@ -1,6 +1,6 @@
 """Motion archives: reading, validating and describing sequences of 3D joint positions.
 
-Two file formats are read:
+These formats are read (the first two here, the others by :mod:`dmmgan.readers`):
 
 - **The flat motion archive**: an ``.npz`` with one ``(T, J, 3)`` float array per sequence,
   keyed ``"Subject/Action trial"`` (for example ``"S9/Walking 1"``), in metres, z up. It is read
@@ -10,6 +10,9 @@ Two file formats are read:
   known format only (recognised by its ``positions_3d`` entry), and the 17 joints of
   :data:`~dmmgan.skeleton.H36M_32_TO_17` are selected. Only open such files from a source you
   trust.
+- **A CSV file** (``.csv``) of joint positions, one row a frame (:mod:`dmmgan.readers.csv`).
+- **The ZED SDK's body tracking** as its JSON export samples write it (``.json``;
+  :mod:`dmmgan.readers.zed`).
 
 ``"synthetic"`` instead of a path gives the embedded synthetic archive.
 """
@@ -35,7 +38,12 @@ _MIN_BONE_METRES = 1e-3
 
 
 SUPPORTED_FORMATS = ("the flat motion archive (an .npz of (T, J, 3) arrays keyed 'Subject/Action "
-                     "trial'), VideoPose3D's data_3d_h36m.npz, or 'synthetic'")
+                     "trial'), VideoPose3D's data_3d_h36m.npz, a .csv of joint positions (columns "
+                     "<joint>_x, _y, _z and an optional time), the .json of the ZED SDK's body "
+                     "tracking export, or 'synthetic'")
+# Options of the readers of recorded motion (.csv, .json), and the formats each applies to.
+_READER_OPTIONS = {"subject": (".csv", ".json"), "units": (".json",),
+                   "coordinate_system": (".json",), "confidence_threshold": (".json",)}
 
 
 class UpAxisWarning(UserWarning):
@@ -145,22 +153,54 @@ def _natural(text: str) -> tuple:
     return tuple(int(part) if part.isdigit() else part for part in re.split(r"(\d+)", text))
 
 
-def load_archive(source: str | Path, *, skeleton: Skeleton = H36M_17, fps: float = 50.0,
-                 synthetic_seed: int = 0) -> MotionArchive:
+def load_archive(source: str | Path, *, skeleton: Skeleton = H36M_17, fps: float | None = None,
+                 synthetic_seed: int = 0, **reader_options) -> MotionArchive:
     """Read a motion archive from ``source``: a path, or ``"synthetic"``.
+
+    ``fps`` is the frame rate of a source that does not record it (an .npz, "synthetic":
+    50 by default; a .csv without a time column: required), and the rate that a timestamped
+    source (a .csv with a time column, ZED's .json) is resampled to, by default the rate of
+    its timestamps. ``reader_options`` go to the reader of recorded motion: ``subject`` (.csv,
+    .json: the sequences' subject, by default the test subject S9), and for ZED's .json
+    ``units``, ``coordinate_system`` and ``confidence_threshold``
+    (:func:`dmmgan.readers.zed.read_zed_json`).
 
     >>> archive = load_archive("synthetic")
     >>> archive.skeleton.num_joints, archive.fps
     (17, 50.0)
     """
+    path = Path(source)
+    suffix = path.suffix.lower()
+    for option, value in reader_options.items():
+        if option not in _READER_OPTIONS:
+            raise TypeError(f"load_archive() got an unknown option {option!r}; valid: "
+                            f"{', '.join(_READER_OPTIONS)}")
+        if value is not None and suffix not in _READER_OPTIONS[option]:
+            raise DataError(f"option {option!r} applies to {' and '.join(_READER_OPTIONS[option])} "
+                            f"files only, not to {str(source)!r}")
+    options = {option: value for option, value in reader_options.items() if value is not None}
     if str(source) == SYNTHETIC:
         from dmmgan.synthetic import generate_synthetic_archive
 
+        fps = 50.0 if fps is None else fps
         sequences = generate_synthetic_archive(seed=synthetic_seed, fps=fps)
         return MotionArchive(sequences=sequences, fps=fps, skeleton=skeleton, source=SYNTHETIC)
-    path = Path(source)
     if not path.is_file():
         raise FileNotFoundError(f"motion archive {str(path)!r} does not exist")
+    if suffix == ".csv":
+        from dmmgan.readers.csv import read_csv_motion
+
+        sequences, fps = read_csv_motion(path, skeleton=skeleton, fps=fps, **options)
+        return MotionArchive(sequences=sequences, fps=fps, skeleton=skeleton, source=str(path))
+    if suffix == ".json":
+        from dmmgan.readers.zed import read_zed_json
+
+        if skeleton != H36M_17:
+            raise DataError(f"{str(path)!r}: ZED body tracking is read as the {H36M_17.name!r} "
+                            f"skeleton, not {skeleton.name!r}")
+        sequences, fps = read_zed_json(path, fps=fps, **options)
+        return MotionArchive(sequences=sequences, fps=fps, skeleton=skeleton, source=str(path))
+    fps = 50.0 if fps is None else fps
     if not zipfile.is_zipfile(path):
         with open(path, "rb") as file:
             npy = file.read(6) == b"\x93NUMPY"
