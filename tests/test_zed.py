@@ -170,7 +170,7 @@ def test_wrong_units_and_axes_are_pointed_out():
     keypoints = to_zed_frame(zed_keypoints(walk(), "BODY_18"), "IMAGE", "METER")
     with pytest.raises(DataError, match=r"look like METER \(units='METER', --units METER\)"):
         zed_to_h36m(keypoints, fps=30.0)  # read as millimetres
-    with pytest.warns(UpAxisWarning, match="coordinate system RIGHT_HANDED_Y_UP"):
+    with pytest.warns(UpAxisWarning, match=r"coordinate system RIGHT_HANDED_Y_UP.*upright in IMAGE\)"):
         zed_to_h36m(keypoints, fps=30.0, units="METER", coordinate_system="RIGHT_HANDED_Y_UP")
     with pytest.raises(DataError, match="20 keypoints is no ZED body format; expected 18 "):
         zed_to_h36m(np.ones((3, 20, 3)), fps=30.0)
@@ -221,11 +221,13 @@ def test_the_json_export_end_to_end(tmp_path, capsys, null):
         errors = joint_errors(archive.sequences[key], truth)
         assert errors[J["LWrist"]] < 0.03 and errors[J["Hip"]] < 1e-5, key
 
-    main(["data", "info", str(path), "--units", units, "--coordinate-system", system])
+    with pytest.warns(MissingJointsWarning):
+        main(["data", "info", str(path), "--units", units, "--coordinate-system", system])
     out = capsys.readouterr().out
     assert "95 at 30 Hz" in out and "in 2 sequences" in out and "subjects:  S9" in out
-    sequences, fps = read_zed_json(path, units=units, coordinate_system=system, fps=50.0,
-                                   subject="S11")
+    with pytest.warns(MissingJointsWarning):
+        sequences, fps = read_zed_json(path, units=units, coordinate_system=system, fps=50.0,
+                                       subject="S11")
     assert fps == 50.0 and len(sequences["S11/bodies person3 1"]) == 74  # 44 / 30 s at 50 Hz
 
 

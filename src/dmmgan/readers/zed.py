@@ -319,11 +319,17 @@ def _check_up(joints: np.ndarray, coordinate_system: str, name: str) -> None:
         return
     up = np.median(spine, axis=0)
     up = up / max(float(np.linalg.norm(up)), 1e-9)
-    if up[2] < 0.5:
-        warnings.warn(f"{name}: read in coordinate system {coordinate_system}, the body's up "
-                      f"direction is ({up[0]:.2f}, {up[1]:.2f}, {up[2]:.2f}), not z; was the SDK "
-                      f"set to another one? (valid: {', '.join(COORDINATE_SYSTEMS)}); in the "
-                      "camera frame a tilted camera tilts the body", UpAxisWarning, stacklevel=3)
+    if up[2] >= 0.5:
+        return
+    as_recorded = up @ COORDINATE_SYSTEMS[coordinate_system].T  # back to the SDK's axes
+    upright = [system for system, matrix in COORDINATE_SYSTEMS.items()
+               if (as_recorded @ matrix)[2] >= 0.5]
+    hint = (f"it is upright in {' or '.join(upright)}" if upright
+            else f"valid: {', '.join(COORDINATE_SYSTEMS)}")
+    warnings.warn(f"{name}: read in coordinate system {coordinate_system}, the body's up "
+                  f"direction is ({up[0]:.2f}, {up[1]:.2f}, {up[2]:.2f}), not z; was the SDK set "
+                  f"to another one ({hint})? In the camera frame a tilted camera tilts the body",
+                  UpAxisWarning, stacklevel=3)
 
 
 def read_zed_json(path: str | Path, *, subject: str = "S9", fps: float | None = None,
