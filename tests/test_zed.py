@@ -246,3 +246,12 @@ def test_json_errors_say_what_was_expected(tmp_path):
         load_archive("synthetic", units="METER")
     with pytest.raises(TypeError, match="unknown option 'unit'"):
         load_archive(path, unit="METER")
+
+
+def test_timestamps_must_increase():
+    keypoints = to_zed_frame(zed_keypoints(walk(frames=4), "BODY_38"), "IMAGE", "MILLIMETER")
+    timestamps = np.array([10, 20, 15, 30], dtype=np.uint64) * 10**6  # pyzed's are unsigned
+    with pytest.raises(DataError, match="timestamps must increase strictly, but frame 2 is not"):
+        zed_to_h36m(keypoints, timestamps=timestamps)
+    with pytest.raises(DataError, match="without timestamps, give the frame rate fps"):
+        zed_to_h36m(keypoints)

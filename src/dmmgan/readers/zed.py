@@ -279,8 +279,9 @@ def _seconds(timestamps: np.ndarray, frames: int, name: str) -> np.ndarray:
     """Nanosecond ``timestamps (T,)`` -> seconds since the first ``(T,)``, in float64."""
     if timestamps.shape != (frames,):
         raise DataError(f"{name}: timestamps have shape {timestamps.shape}; expected ({frames},)")
-    if np.issubdtype(timestamps.dtype, np.integer):
-        return (timestamps - timestamps[:1]).astype(np.float64) * 1e-9 if frames else timestamps
+    if np.issubdtype(timestamps.dtype, np.integer):  # pyzed's are unsigned: no wrapping
+        timestamps = timestamps.astype(np.int64)
+        return (timestamps - timestamps[:1]).astype(np.float64) * 1e-9
     timestamps = timestamps.astype(np.float64)
     if not np.isfinite(timestamps).all():
         raise DataError(f"{name}: timestamps must be finite nanoseconds")
