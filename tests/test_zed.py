@@ -244,7 +244,7 @@ def test_json_errors_say_what_was_expected(tmp_path):
         load_archive(path)
     with pytest.raises(DataError, match="option 'units' applies to .json files only"):
         load_archive("synthetic", units="METER")
-    with pytest.raises(TypeError, match="unknown option 'unit'"):
+    with pytest.raises(TypeError, match="unexpected keyword argument 'unit'"):
         load_archive(path, unit="METER")
 
 

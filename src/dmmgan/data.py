@@ -154,16 +154,19 @@ def _natural(text: str) -> tuple:
 
 
 def load_archive(source: str | Path, *, skeleton: Skeleton = H36M_17, fps: float | None = None,
-                 synthetic_seed: int = 0, **reader_options) -> MotionArchive:
+                 synthetic_seed: int = 0, subject: str | None = None, units: str | None = None,
+                 coordinate_system: str | None = None,
+                 confidence_threshold: float | None = None) -> MotionArchive:
     """Read a motion archive from ``source``: a path, or ``"synthetic"``.
 
     ``fps`` is the frame rate of a source that does not record it (an .npz, "synthetic":
     50 by default; a .csv without a time column: required), and the rate that a timestamped
     source (a .csv with a time column, ZED's .json) is resampled to, by default the rate of
-    its timestamps. ``reader_options`` go to the reader of recorded motion: ``subject`` (.csv,
-    .json: the sequences' subject, by default the test subject S9), and for ZED's .json
-    ``units``, ``coordinate_system`` and ``confidence_threshold``
-    (:func:`dmmgan.readers.zed.read_zed_json`).
+    its timestamps. The readers of recorded motion take ``subject`` (.csv, .json: the
+    sequences' subject, by default the test subject S9), and for ZED's .json ``units``,
+    ``coordinate_system`` and ``confidence_threshold``
+    (:func:`dmmgan.readers.zed.read_zed_json`); ``None`` is the reader's default, and an
+    option given for a format it does not apply to is an error.
 
     >>> archive = load_archive("synthetic")
     >>> archive.skeleton.num_joints, archive.fps
@@ -171,14 +174,13 @@ def load_archive(source: str | Path, *, skeleton: Skeleton = H36M_17, fps: float
     """
     path = Path(source)
     suffix = path.suffix.lower()
-    for option, value in reader_options.items():
-        if option not in _READER_OPTIONS:
-            raise TypeError(f"load_archive() got an unknown option {option!r}; valid: "
-                            f"{', '.join(_READER_OPTIONS)}")
-        if value is not None and suffix not in _READER_OPTIONS[option]:
+    options = {option: value for option, value in (
+        ("subject", subject), ("units", units), ("coordinate_system", coordinate_system),
+        ("confidence_threshold", confidence_threshold)) if value is not None}
+    for option in options:
+        if suffix not in _READER_OPTIONS[option]:
             raise DataError(f"option {option!r} applies to {' and '.join(_READER_OPTIONS[option])} "
                             f"files only, not to {str(source)!r}")
-    options = {option: value for option, value in reader_options.items() if value is not None}
     if str(source) == SYNTHETIC:
         from dmmgan.synthetic import generate_synthetic_archive
 
