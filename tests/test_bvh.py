@@ -466,6 +466,6 @@ def test_an_unknown_format_lists_the_supported_ones(tmp_path) -> None:
     path.write_bytes(b"\x02\x50not a zip")
     with pytest.raises(DataError, match="not an .npz archive; supported: .*; BVH motion capture"):
         load_archive(path)
-    with pytest.raises(ValueError, match=r"options \['units'\] are for BVH files"):
+    with pytest.raises(ValueError, match="option.s. units do not apply to 'synthetic'"):
         load_archive("synthetic", units="cm")
     assert SplitConfig().test_subjects == ("S9", "S11") and math.isclose(UNITS["cmu"], 0.056444, rel_tol=1e-4)

@@ -18,6 +18,8 @@ from dmmgan.methods import METHODS
 from dmmgan.protocols import PROTOCOLS, Protocol, get_protocol
 from dmmgan.rates import RateAdapter
 from dmmgan.readers.bvh import UNITS, UP_AXES
+from dmmgan.readers.zed import COORDINATE_SYSTEMS as ZED_COORDINATE_SYSTEMS
+from dmmgan.readers.zed import UNITS as ZED_UNITS
 from dmmgan.windows import SPLITS, SplitConfig, make_windows, split_of
 
 
@@ -35,12 +37,14 @@ def _positive_int(text: str) -> int:
 def _reader_options(args: argparse.Namespace) -> dict:
     """The reader options that `data info` and `data convert` pass to load_archive."""
     options = {"joint_map": args.joint_map, "units": args.units, "scale": args.scale,
-               "up": None if args.up == "auto" else args.up, "subject": args.subject}
+               "up": None if args.up == "auto" else args.up, "subject": args.subject,
+               "coordinate_system": args.coordinate_system,
+               "confidence_threshold": args.confidence_threshold}
     return {name: value for name, value in options.items() if value is not None}
 
 
 def _data_info(args: argparse.Namespace) -> None:
-    archive = load_archive(args.path, **_reader_options(args))
+    archive = load_archive(args.path, fps=args.fps, **_reader_options(args))
     print(f"archive:   {archive.source}")
     for note in archive.notes:
         print(f"read:      {note}")
@@ -315,25 +319,37 @@ def build_parser() -> argparse.ArgumentParser:
 
     data = commands.add_parser("data", help="inspect and convert motion data", computes=False)
     data_commands = data.add_subparsers(dest="data_command", required=True)
-    reading = argparse.ArgumentParser(add_help=False)  # how a BVH file is read
-    reading.add_argument("--joint-map",
-                         help="a TOML joint map ([joints] Hip = \"...\"), or a built-in map's name "
-                              "(default: picked from the joint names)")
-    reading.add_argument("--units", choices=list(UNITS),
-                         help="the file's length unit (cmu: 1/0.45 inch; default: guessed from the "
-                              "body's height, with a warning)")
-    reading.add_argument("--scale", type=float, help="metres per unit of the file, instead of --units")
-    reading.add_argument("--up", choices=["auto", *UP_AXES], default="auto",
-                         help="the file's up axis (auto: from the body)")
-    reading.add_argument("--subject", help="the sequences' subject (default: each file's name)")
+    reading = argparse.ArgumentParser(add_help=False)  # how a recorded file is read
+    reading.add_argument("--subject", help="the sequences' subject (default: a BVH file's name; "
+                                           "S9, a test subject, for .csv and .json)")
+    reading.add_argument("--units", choices=[*UNITS, *ZED_UNITS],
+                         help="BVH: the file's length unit (cmu: 1/0.45 inch; default: guessed "
+                              "from the body's height, with a warning); ZED .json: the SDK's "
+                              "coordinate_units (default MILLIMETER)")
+    bvh = reading.add_argument_group("BVH motion capture (.bvh, or a folder of them)")
+    bvh.add_argument("--joint-map",
+                     help="a TOML joint map ([joints] Hip = \"...\"), or a built-in map's name "
+                          "(default: picked from the joint names)")
+    bvh.add_argument("--scale", type=float, help="metres per unit of the file, instead of --units")
+    bvh.add_argument("--up", choices=["auto", *UP_AXES], default="auto",
+                     help="the file's up axis (auto: from the body)")
+    zed = reading.add_argument_group("ZED body tracking (.json): as the SDK's InitParameters were set")
+    zed.add_argument("--coordinate-system", choices=list(ZED_COORDINATE_SYSTEMS),
+                     help="coordinate_system (default IMAGE)")
+    zed.add_argument("--confidence-threshold", type=float,
+                     help="keypoints of lower confidence (0-100) are missing, and filled (default 0)")
     info = data_commands.add_parser("info", parents=[reading],
                                     help="subjects, actions, frames and windows of an archive")
-    info.add_argument("path", help="an .npz motion archive, a .bvh file or folder, or 'synthetic'")
+    info.add_argument("path", help="an .npz motion archive, a .bvh file or folder, a .csv, a ZED "
+                                   "body-tracking .json, or 'synthetic'")
+    info.add_argument("--fps", type=float,
+                      help="the rate of an .npz or a .csv without a time column; the rate to "
+                           "resample a timestamped .csv or .json to (default: its own)")
     info.set_defaults(run=_data_info)
     convert = data_commands.add_parser("convert", parents=[reading],
-                                       help="motion files (.bvh, .npz, ...) to one flat .npz archive")
+                                       help="motion files (.bvh, .csv, .json, .npz) to one flat .npz archive")
     convert.add_argument("inputs", nargs="+", metavar="IN",
-                         help="files or folders in a supported format (.bvh, .npz)")
+                         help="files or folders in a supported format (.bvh, .csv, .json, .npz)")
     convert.add_argument("--out", required=True, help="the flat archive to write (.npz)")
     convert.add_argument("--fps", type=float, default=50.0,
                          help="the archive's rate: the motion is resampled to it (the commands "

@@ -13,6 +13,9 @@ These sources are read (:data:`SUPPORTED_FORMATS`):
 - **BVH motion capture**: a ``.bvh`` file, or a folder of them, through
   :mod:`dmmgan.readers.bvh` (forward kinematics, the 17 joints by a joint map, metres, z up)
   at the file's rate.
+- **A CSV file** (``.csv``) of joint positions, one row a frame (:mod:`dmmgan.readers.csv`).
+- **The ZED SDK's body tracking** as its JSON export samples write it (``.json``;
+  :mod:`dmmgan.readers.zed`).
 
 ``"synthetic"`` instead of a path gives the embedded synthetic archive.
 """
@@ -41,8 +44,16 @@ SUPPORTED_FORMATS = (
     "the flat motion archive (an .npz of (T, J, 3) arrays keyed 'Subject/Action trial')",
     "VideoPose3D's data_3d_h36m.npz",
     "BVH motion capture (a .bvh file or a folder of them)",
+    "a .csv of joint positions (columns <joint>_x, _y, _z and an optional time)",
+    "the .json of the ZED SDK's body tracking export",
     "'synthetic'",
 )
+# The options of each reader (a folder is read as BVH files).
+_READER_OPTIONS = {
+    ".bvh": ("joint_map", "units", "scale", "up", "subject"),
+    ".csv": ("subject",),
+    ".json": ("subject", "units", "coordinate_system", "confidence_threshold"),
+}
 
 
 class UpAxisWarning(UserWarning):
@@ -159,30 +170,56 @@ def load_archive(source: str | Path, *, skeleton: Skeleton = H36M_17, fps: float
     """Read a motion archive from ``source``: a path (see :data:`SUPPORTED_FORMATS`), or
     ``"synthetic"``.
 
-    ``fps`` is the rate of an ``.npz`` archive, which does not store it (default 50 Hz); a BVH
-    file's rate is its own. ``options`` go to the reader of the format:
-    :func:`dmmgan.readers.bvh.read_bvh`'s ``joint_map``, ``units``, ``scale``, ``up`` and
-    ``subject`` for BVH; the other formats take none.
+    ``fps`` is the frame rate of a source that does not record it (an .npz, "synthetic":
+    50 by default; a .csv without a time column: required). A BVH file's rate is its own, and
+    a timestamped source (a .csv with a time column, ZED's .json) is resampled to ``fps``, by
+    default the rate of its timestamps. ``options`` go to the format's reader, and one that
+    the format does not take is an error:
+
+    - BVH (:func:`dmmgan.readers.bvh.read_bvh`): ``joint_map``, ``units``, ``scale``, ``up``,
+      ``subject`` (by default the file's name);
+    - CSV (:func:`dmmgan.readers.csv.read_csv_motion`): ``subject`` (by default S9);
+    - ZED's .json (:func:`dmmgan.readers.zed.read_zed_json`): ``subject``, ``units``,
+      ``coordinate_system``, ``confidence_threshold``.
 
     >>> archive = load_archive("synthetic")
     >>> archive.skeleton.num_joints, archive.fps
     (17, 50.0)
     """
     path = Path(source)
-    if path.suffix.lower() == ".bvh" or (path.is_dir() and str(source) != SYNTHETIC):
+    suffix = ".bvh" if path.is_dir() and str(source) != SYNTHETIC else path.suffix.lower()
+    options = {name: value for name, value in options.items() if value is not None}
+    unknown = sorted(set(options) - set(_READER_OPTIONS.get(suffix, ())))
+    if unknown:
+        takes = ", ".join(_READER_OPTIONS.get(suffix, ())) or "no options"
+        raise DataError(f"option(s) {', '.join(unknown)} do not apply to {str(source)!r}, which "
+                        f"takes {takes}")
+    if suffix == ".bvh":
         from dmmgan.readers.bvh import read_bvh_archive
 
         return read_bvh_archive(path, skeleton=skeleton, fps=fps, **options)
-    if options:
-        raise ValueError(f"options {sorted(options)} are for BVH files; {str(source)!r} takes none")
-    fps = 50.0 if fps is None else fps
     if str(source) == SYNTHETIC:
         from dmmgan.synthetic import generate_synthetic_archive
 
+        fps = 50.0 if fps is None else fps
         sequences = generate_synthetic_archive(seed=synthetic_seed, fps=fps)
         return MotionArchive(sequences=sequences, fps=fps, skeleton=skeleton, source=SYNTHETIC)
     if not path.is_file():
         raise FileNotFoundError(f"motion archive {str(path)!r} does not exist")
+    if suffix == ".csv":
+        from dmmgan.readers.csv import read_csv_motion
+
+        sequences, fps = read_csv_motion(path, skeleton=skeleton, fps=fps, **options)
+        return MotionArchive(sequences=sequences, fps=fps, skeleton=skeleton, source=str(path))
+    if suffix == ".json":
+        from dmmgan.readers.zed import read_zed_json
+
+        if skeleton != H36M_17:
+            raise DataError(f"{str(path)!r}: ZED body tracking is read as the {H36M_17.name!r} "
+                            f"skeleton, not {skeleton.name!r}")
+        sequences, fps = read_zed_json(path, fps=fps, **options)
+        return MotionArchive(sequences=sequences, fps=fps, skeleton=skeleton, source=str(path))
+    fps = 50.0 if fps is None else fps
     if not zipfile.is_zipfile(path):
         with open(path, "rb") as file:
             npy = file.read(6) == b"\x93NUMPY"
