@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from dmmgan.missing import MissingJointsWarning
-from dmmgan.streaming import StreamingPredictor
+from dmmgan.streaming import StreamClock, StreamingPredictor
 
 T0 = 1_700_000_000.0  # a Unix-epoch clock, as trackers give
 
@@ -166,3 +166,92 @@ def test_a_missing_timestamp_is_a_value_error(tiny_predictor, synthetic_archive)
     stream = StreamingPredictor(tiny_predictor)
     with pytest.raises(ValueError, match="timestamp must be a number"):
         stream.push(synthetic_archive.sequences["S9/Walking 1"][0], None)
+
+
+ZED_EPOCH_NS = 1_702_550_000_123_456_789  # a ZED camera's clock: nanoseconds since the epoch
+
+
+@pytest.mark.parametrize("unit, scale", [("s", 1), ("ms", 1_000), ("us", 1_000_000),
+                                         ("ns", 1_000_000_000)])
+def test_every_timestamp_unit_predicts_as_seconds_do(tiny_predictor, motion, unit, scale):
+    # A jittery 50 Hz clock far from zero: float seconds, or integer ms, us or ns since the epoch.
+    offsets = np.arange(60) / 50 + np.random.default_rng(1).uniform(-0.002, 0.002, 60)
+    base = T0 if unit == "s" else ZED_EPOCH_NS // (1_000_000_000 // scale)
+    timestamps = [base + (offset if unit == "s" else round(offset * scale)) for offset in offsets]
+    reference = StreamingPredictor(tiny_predictor)  # the same clock, in seconds from zero
+    stream = StreamingPredictor(tiny_predictor, timestamp_unit=unit)
+    predictions = 0
+    for frame, timestamp in zip(motion, timestamps):
+        expected = reference.push(frame, (timestamp - base) / scale)
+        prediction = stream.push(frame, timestamp)
+        assert (prediction is None) == (expected is None)
+        if prediction is not None:
+            predictions += 1
+            np.testing.assert_allclose(prediction.joints, expected.joints, atol=1e-6)
+            # In seconds on the caller's clock, whatever the unit.
+            assert stream.last_frame_time == pytest.approx(base / scale + reference.last_frame_time,
+                                                           abs=1e-6)
+    assert predictions == 8
+
+
+def test_nanosecond_epoch_timestamps_keep_their_precision():
+    clock = StreamClock(unit="ns", max_gap_seconds=0.5)
+    assert clock.seconds(ZED_EPOCH_NS) == 0.0
+    # Exact: the integer difference, then one division. Dividing first, in float64, is off
+    # by about 1e-7 s at 1.7e9 s.
+    assert clock.seconds(ZED_EPOCH_NS + 33_333_333) == 33_333_333 / 1e9
+    assert clock.seconds(np.int64(ZED_EPOCH_NS + 66_666_667)) == 66_666_667 / 1e9
+    assert float(ZED_EPOCH_NS + 33_333_333) / 1e9 - ZED_EPOCH_NS / 1e9 != 33_333_333 / 1e9
+    assert clock.to_caller(0.5) == pytest.approx(ZED_EPOCH_NS / 1e9 + 0.5, abs=1e-6)
+
+
+@pytest.mark.parametrize("given, unit, interval, likely", [
+    ("s", "s", 33_333_333, "ns"),  # a ZED clock read as seconds
+    ("s", "s", 33, "ms"),
+    ("s", "s", 33_333, "us"),
+    ("ms", "ms", 33_333_333, "ns"),
+    ("ms", "ms", 0.033, "s"),  # seconds read as milliseconds: 30,000 frames a second
+])
+def test_timestamps_in_another_unit_are_refused_with_the_likely_unit(
+        tiny_predictor, motion, given, unit, interval, likely):
+    stream = StreamingPredictor(tiny_predictor, timestamp_unit=unit)
+    start = 1_700_000_000_000 if interval >= 1 else 1_700_000_000.0
+    for index in range(3):
+        assert stream.push(motion[index], start + index * interval) is None
+    with pytest.raises(ValueError, match=f"timestamp_unit={likely!r}"):
+        stream.push(motion[3], start + 3 * interval)
+    # The refused frame changed nothing: the next try is refused the same way.
+    with pytest.raises(ValueError, match=f"look like {likely}"):
+        stream.push(motion[3], start + 3 * interval)
+
+
+def test_a_tracker_slower_than_max_gap_is_refused_not_silently_dropped(tiny_predictor, motion):
+    stream = StreamingPredictor(tiny_predictor, max_gap_seconds=0.5)
+    for index in range(3):
+        stream.push(motion[index], index * 1.0)  # 1 Hz: every frame would reset the stream
+    with pytest.raises(ValueError, match="raise max_gap_seconds"):
+        stream.push(motion[3], 3.0)
+    slow = StreamingPredictor(tiny_predictor, max_gap_seconds=1.5)  # that tracker, allowed
+    results = [slow.push(motion[index], index * 1.0) for index in range(5)]
+    assert results[-1] is not None
+
+
+def test_one_long_gap_at_the_start_is_not_refused(tiny_predictor, motion):
+    stream = StreamingPredictor(tiny_predictor)
+    stream.push(motion[0], 0.0)
+    stream.push(motion[1], 5.0)  # a gap, then a 50 Hz tracker
+    results = [stream.push(motion[index], 5.0 + (index - 1) / 50) for index in range(2, 40)]
+    assert results[19] is not None
+    # Once the spacing was plausible, later gaps are resets, never refusals.
+    for index in range(4):
+        assert stream.push(motion[40 + index], 10.0 + index) is None
+
+
+def test_bad_units_and_timestamps_are_value_errors(tiny_predictor, motion):
+    with pytest.raises(ValueError, match="timestamp_unit must be one of 's', 'ms', 'us', 'ns'"):
+        StreamingPredictor(tiny_predictor, timestamp_unit="seconds")
+    stream = StreamingPredictor(tiny_predictor, timestamp_unit="ns")
+    with pytest.raises(ValueError, match="number of nanoseconds"):
+        stream.push(motion[0], "1702550000123456789")
+    with pytest.raises(ValueError, match="number of nanoseconds"):
+        stream.push(motion[0], True)

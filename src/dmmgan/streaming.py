@@ -63,6 +63,8 @@ TIMESTAMP_UNITS = {"s": 1, "ms": 1_000, "us": 1_000_000, "ns": 1_000_000_000}
 _CHECKED_INTERVALS = 3
 _MIN_INTERVAL_SECONDS = 1e-4
 _TYPICAL_INTERVAL_SECONDS = 1 / 30
+# Frames up to this far apart might come from a slow tracker rather than from another unit.
+_SLOWEST_TRACKER_SECONDS = 10.0
 
 
 class StreamClock:
@@ -147,8 +149,12 @@ class StreamClock:
             return ("No timestamp unit makes that a tracker's frame rate; check the timestamps, "
                     "or raise max_gap_seconds for a tracker this slow.")
         unit = min(plausible, key=lambda name: abs(math.log(plausible[name] / _TYPICAL_INTERVAL_SECONDS)))
-        return (f"They look like {unit} ({1 / plausible[unit]:.3g} frames a second): pass "
-                f"timestamp_unit={unit!r}.")
+        advice = (f"They look like {unit} ({1 / plausible[unit]:.3g} frames a second): pass "
+                  f"timestamp_unit={unit!r}")
+        seconds = spacing / TIMESTAMP_UNITS[self.unit]
+        if self.max_gap_seconds < seconds <= _SLOWEST_TRACKER_SECONDS:
+            advice += ", or raise max_gap_seconds for a tracker this slow"
+        return advice + "."
 
 
 class FrameResampler:
