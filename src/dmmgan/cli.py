@@ -224,6 +224,31 @@ def _visualize(args: argparse.Namespace) -> None:
     print(f"wrote {path}")
 
 
+def _predict(args: argparse.Namespace) -> None:
+    from dmmgan.futures import ground_truth, predict_archive, save_futures
+    from dmmgan.predict import Predictor
+
+    predictor = Predictor.from_checkpoint(args.checkpoint)
+    archive = load_archive(args.input)
+    futures = predict_archive(predictor, archive, every=args.every, at=args.at,
+                              keys=None if args.key is None else [args.key])
+    path = save_futures(futures, args.out)
+    protocol = futures.protocol
+    print(f"wrote {path}: {len(futures)} windows of {len(set(futures.keys))} sequences "
+          f"({archive.fps:g} Hz -> {protocol.fps:g} FPS), predicted "
+          f"{tuple(futures.predicted.shape)} = (W, N, T_pred, J, 3), world coordinates, metres")
+    if args.gif:
+        from dmmgan.viz import Scene, save_motion
+
+        key, time = futures.keys[0], float(futures.times[0])
+        future = ground_truth(archive, key, time, protocol)
+        scene = Scene(observed=futures.observed[0], future=future, predicted=futures.predicted[0],
+                      skeleton=predictor.skeleton, fps=protocol.fps,
+                      title=f"{key}, predicted at {time:.2f} s"
+                            + ("" if future is not None else " (no ground truth after it)"))
+        print(f"wrote {save_motion(scene, args.gif)} (window 0)")
+
+
 def _plot_metrics(args: argparse.Namespace) -> None:
     from dmmgan.viz import load_reports, plot_metrics
 
@@ -324,6 +349,21 @@ def build_parser() -> argparse.ArgumentParser:
     visualize.add_argument("--out", required=True,
                            help=".gif or .mp4 (animation; .mp4 needs ffmpeg) or .png (final poses)")
     visualize.set_defaults(run=_visualize)
+
+    predict = commands.add_parser(
+        "predict", help="predict the futures of every window of a recording (or at one time)")
+    predict.add_argument("input", help="a motion archive: an .npz, or 'synthetic'")
+    predict.add_argument("--checkpoint", required=True, help="a trained model's checkpoint")
+    predict.add_argument("--out", required=True, help="the .npz to write (atomically)")
+    when = predict.add_mutually_exclusive_group()
+    when.add_argument("--every", type=float,
+                      help="seconds between windows (default: the model's observed length, 0.5 s "
+                           "for the dmmgan protocol)")
+    when.add_argument("--at", type=float,
+                      help="one window per sequence, predicting from this many seconds in")
+    predict.add_argument("--key", help="only this sequence, e.g. 'S9/Walking 1'")
+    predict.add_argument("--gif", help="also draw the first window to this .gif (or .mp4)")
+    predict.set_defaults(run=_predict)
 
     plot = commands.add_parser("plot-metrics", computes=False, help="plot evaluation reports against each other")
     plot.add_argument("reports", nargs="+",

@@ -49,12 +49,13 @@ _MIN_SPAN = 1.2  # metres: the smallest floor extent shown, so a person standing
 class Scene:
     """One window to draw, global joint positions in metres, z up.
 
-    ``observed (T_obs, J, 3)``; ``future (T_pred, J, 3)``, the ground truth;
+    ``observed (T_obs, J, 3)``; ``future (T_pred, J, 3)``, the ground truth, or ``None``
+    where there is none (a prediction past the end of a recording: only animations draw it);
     ``predicted (N, T_pred, J, 3)``; ``fps``, the model's rate; ``title``, what the window is.
     """
 
     observed: np.ndarray
-    future: np.ndarray
+    future: np.ndarray | None
     predicted: np.ndarray
     skeleton: Skeleton
     fps: float
@@ -63,7 +64,7 @@ class Scene:
     @property
     def num_frames(self) -> int:
         """``T_obs + T_pred``: the frames of an animation."""
-        return len(self.observed) + len(self.future)
+        return len(self.observed) + self.predicted.shape[1]
 
     def time(self, frame: int) -> float:
         """Seconds from the last observed frame to animation ``frame`` (<= 0 while observed)."""
@@ -97,6 +98,9 @@ def save_motion(scene: Scene, path: str | Path, *, dpi: int | None = None) -> Pa
         raise ValueError("writing an .mp4 needs ffmpeg on the PATH (for example: apt-get install "
                          "ffmpeg); write a .gif instead")
     path.parent.mkdir(parents=True, exist_ok=True)
+    if suffix == ".png" and scene.future is None:
+        raise ValueError(f"cannot write {str(path)!r}: the summary grid compares the samples "
+                         "with the ground truth, and this scene has none; write a .gif instead")
     if suffix == ".png":
         _save_summary(scene, path, dpi or 100)
     else:
@@ -160,7 +164,9 @@ def _save_animation(scene: Scene, path: Path, dpi: int) -> None:
     colors = sample_colors(len(scene.predicted))
     figure = Figure(figsize=ANIMATION_INCHES)
     FigureCanvasAgg(figure)
-    low, high = _limits(np.concatenate([scene.observed, scene.future, *scene.predicted]))
+    truth = scene.future is not None
+    low, high = _limits(np.concatenate([scene.observed, *([scene.future] if truth else []),
+                                        *scene.predicted]))
     ax = _axes_3d(figure, 111, low, high, labels=True, zoom=0.95)
     figure.subplots_adjust(left=0.0, right=0.97, bottom=0.0, top=0.9)
 
@@ -176,7 +182,7 @@ def _save_animation(scene: Scene, path: Path, dpi: int) -> None:
         ax.add_collection3d(collection, autolim=False)
     figure.legend(
         handles=[Line2D([], [], color=OBSERVED_COLOR, lw=2.6, label="observed"),
-                 Line2D([], [], color=TRUTH_COLOR, lw=2.6, label="ground truth"),
+                 *([Line2D([], [], color=TRUTH_COLOR, lw=2.6, label="ground truth")] if truth else []),
                  Line2D([], [], color=colors[0], lw=1.0,
                         label=f"{len(colors)} predicted samples (one colour each)")],
         loc="upper left", bbox_to_anchor=(0.01, 0.93), fontsize=8, frameon=False)
@@ -189,15 +195,17 @@ def _save_animation(scene: Scene, path: Path, dpi: int) -> None:
                      fontsize=11, loc="right")
         observed_hip.set_data_3d(*_floor(scene.observed[:min(frame + 1, observed_count), 0]))
         observed_body.set_visible(observing)
-        for body in (*sample_bodies, truth_body):
+        for body in sample_bodies:
             body.set_visible(not observing)
+        truth_body.set_visible(truth and not observing)
         if observing:
             observed_body.set_segments(_bones(scene.observed[frame], skeleton))
             return
         step = frame - observed_count
         last = scene.observed[-1:, 0]
-        truth_hip.set_data_3d(*_floor(np.concatenate([last, scene.future[:step + 1, 0]])))
-        truth_body.set_segments(_bones(scene.future[step], skeleton))
+        if truth:
+            truth_hip.set_data_3d(*_floor(np.concatenate([last, scene.future[:step + 1, 0]])))
+            truth_body.set_segments(_bones(scene.future[step], skeleton))
         for sample, hip, body in zip(scene.predicted, sample_hips, sample_bodies):
             hip.set_data_3d(*_floor(np.concatenate([last, sample[:step + 1, 0]])))
             body.set_segments(_bones(sample[step], skeleton))
