@@ -16,6 +16,9 @@ moving ``scale`` times as far), and evaluated with the one evaluation path of
 - **Accuracy**: ADE and FDE are in metres of the scaled body; ``ade_per_scale`` and
   ``fde_per_scale`` divide them by the scale, so that an error that grows only with the size of
   the body reads the same at every scale.
+- ``--size-normalised`` measures a remedy: each history is scaled about its last hip to the
+  training subjects' mean size (the sum of the bone lengths) before the model, and the futures
+  are scaled back. The model is not changed.
 - ``--max-windows`` evaluates an evenly spaced subset of the test windows (all by default); the
   multimodal metrics (MMADE, MMFDE) group similar windows within the windows evaluated, so
   they depend on the subset.
@@ -31,6 +34,8 @@ import time
 import numpy as np
 import torch
 
+from dmmgan import metrics
+from dmmgan.baselines import PredictFn
 from dmmgan.checkpoint import load_checkpoint
 from dmmgan.config import RunConfig
 from dmmgan.data import load_archive
@@ -57,6 +62,18 @@ def scaled(windows: WindowSet, scale: float) -> WindowSet:
     return dataclasses.replace(windows, buffer=(windows.buffer * scale).astype(np.float32))
 
 
+def size_normalised(predict: PredictFn, reference_size: float, bones: list[tuple[int, int]]) -> PredictFn:
+    """``predict`` on histories scaled about their last hip to ``reference_size`` (metres, the
+    summed bone lengths), the futures scaled back: ``(B, T_obs, J, 3) -> (B, N, T_pred, J, 3)``."""
+    def scaled_predict(observed: np.ndarray) -> np.ndarray:
+        size = metrics.bone_lengths(observed, bones).sum(-1).mean(-1)  # (B,)
+        factor = (reference_size / size)[:, None, None, None]  # (B, 1, 1, 1)
+        centre = observed[:, -1:, :1]  # (B, 1, 1, 3): the last observed hip
+        predicted = predict((observed - centre) * factor + centre)
+        return (predicted - centre[:, None]) / factor[:, None] + centre[:, None]
+    return scaled_predict
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--checkpoint", required=True)
@@ -65,6 +82,8 @@ def main() -> None:
     parser.add_argument("--max-windows", type=int, default=0,
                         help="an evenly spaced subset of the test windows (0: all)")
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--size-normalised", action="store_true",
+                        help="scale each history to the training subjects' size, and back")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     content = load_checkpoint(args.checkpoint)
@@ -73,14 +92,21 @@ def main() -> None:
     archive = load_archive(args.data)
     protocol = predictor.protocol
     test = subset(make_windows(archive, protocol, "test", split), args.max_windows)
-    reference = realism_reference(make_windows(archive, protocol, "train", split))  # (R, D)
+    train = make_windows(archive, protocol, "train", split)
+    reference = realism_reference(train)  # (R, D)
+    predict = predictor.predict_numpy
+    if args.size_normalised:
+        bones = list(predictor.skeleton.bones)
+        size = float(metrics.bone_lengths(train.buffer[::10], bones).sum(-1).mean())
+        predict = size_normalised(predict, size, bones)
     for scale in args.scales:
         began = time.perf_counter()
-        report = evaluate(predictor.predict_numpy, scaled(test, scale), progress=False,
+        report = evaluate(predict, scaled(test, scale), progress=False,
                           realism_reference=(reference * scale).astype(np.float32))
         figures = report["metrics"]
         print(json.dumps({
-            "scale": scale, "num_windows": report["num_windows"],
+            "scale": scale, "size_normalised": args.size_normalised,
+            "num_windows": report["num_windows"],
             **{name: round(figures[name], 4) for name in KEEP if name in figures},
             "ade_per_scale": round(figures["ade"] / scale, 4),
             "fde_per_scale": round(figures["fde"] / scale, 4),

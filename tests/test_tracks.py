@@ -78,6 +78,8 @@ def test_push_many_is_push_of_a_dict(tiny_predictor, walker, waver):
     assert set(first) == {1, 2}
     with pytest.raises(ValueError, match=r"shape \(P, J, 3\) with P = 3"):
         by_array.push_many([1, 2, 3], np.stack([walker[21], waver[21]]), 0.42)
+    with pytest.raises(ValueError, match="use push_many"):
+        by_array.push(np.stack([walker[21], waver[21]]), 0.42)
     with pytest.raises(ValueError, match="distinct"):
         by_array.push_many([1, 1], np.stack([walker[21], waver[21]]), 0.42)
 

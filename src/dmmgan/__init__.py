@@ -7,7 +7,8 @@ __version__ = "0.1.0"
 
 # The public API, imported on first use so that ``import dmmgan`` stays light.
 _PUBLIC = {"Predictor": "dmmgan.predict", "Prediction": "dmmgan.predict",
-           "StreamingPredictor": "dmmgan.streaming", "load_archive": "dmmgan.data",
+           "StreamingPredictor": "dmmgan.streaming", "MultiPersonPredictor": "dmmgan.tracks",
+           "load_archive": "dmmgan.data",
            "MotionArchive": "dmmgan.data"}
 __all__ = ["__version__", *_PUBLIC]
 

@@ -103,6 +103,9 @@ class MultiPersonPredictor:
         model frame of (with ``T_obs`` of them buffered), from one call of the predictor; an
         empty dict when none did.
         """
+        if not isinstance(frames, Mapping):
+            raise ValueError(f"frames must be a dict {{track id: (J, 3) frame}}, got "
+                             f"{type(frames).__name__}; for an array (P, J, 3) use push_many")
         seconds = self.clock.seconds(timestamp)
         if self._previous is not None and seconds <= self._previous:
             raise ValueError(f"{frame_name(timestamp, self.clock.unit)}: timestamps must "
