@@ -14,6 +14,7 @@ from dmmgan.baselines import BASELINES
 from dmmgan.checkpoint import CheckpointError
 from dmmgan.config import VARIANTS
 from dmmgan.data import DataError, MotionArchive, load_archive
+from dmmgan.datasets import dataset_for
 from dmmgan.methods import METHODS
 from dmmgan.protocols import PROTOCOLS, Protocol, get_protocol
 from dmmgan.windows import SPLITS, SplitConfig, make_windows, split_of
@@ -38,19 +39,27 @@ def _data_info(args: argparse.Namespace) -> None:
           f"({archive.num_frames / archive.fps / 60:.1f} minutes) in {len(archive.sequences)} sequences")
     print(f"subjects:  {', '.join(archive.subjects)}")
     print(f"actions:   {', '.join(archive.actions)}")
+    dataset, split_config = dataset_for(archive.skeleton), SplitConfig().resolved(archive.skeleton)
+    print(f"split:     {dataset.name}'s: train {', '.join(split_config.train_subjects)}; "
+          f"test {', '.join(split_config.test_subjects)}")
     for key in archive.sequences:  # an unknown subject is an error, not "0 windows"
-        split_of(key, SplitConfig())
+        split_of(key, split_config)
     for protocol in PROTOCOLS.values():
+        described = (f"{protocol.name} ({protocol.fps:g} FPS, {protocol.observed_frames}->"
+                     f"{protocol.predicted_frames}, N={protocol.num_samples})")
+        if protocol.source_fps != archive.fps:
+            print(f"windows:   {described}: needs {protocol.source_fps:g} Hz data")
+            continue
         counts = []
         for split in SPLITS:
             try:
                 windows = make_windows(archive, protocol, split)
-                counts.append(f"{split} {len(windows):,}"
-                              + (f" ({len(windows.skipped)} sequences too short)" if windows.skipped else ""))
+                notes = [f"{len(windows.skipped)} sequences too short"] if windows.skipped else []
+                notes += [f"{len(windows.excluded)} takes excluded"] if windows.excluded else []
+                counts.append(f"{split} {len(windows):,}" + (f" ({', '.join(notes)})" if notes else ""))
             except DataError:
                 counts.append(f"{split} 0")
-        print(f"windows:   {protocol.name} ({protocol.fps:g} FPS, {protocol.observed_frames}->"
-              f"{protocol.predicted_frames}, N={protocol.num_samples}): {'; '.join(counts)}")
+        print(f"windows:   {described}: {'; '.join(counts)}")
 
 
 def _realism_reference(archive: MotionArchive, protocol: Protocol,
@@ -97,7 +106,7 @@ def _evaluate(args: argparse.Namespace) -> None:
         name = checkpoint.parent.name if checkpoint.stem in ("best", "last") else checkpoint.stem
         predict = predictor.predict_numpy
     else:
-        protocol = get_protocol(args.protocol or "dmmgan")
+        protocol = get_protocol(args.protocol or dataset_for(archive.skeleton).protocol)
         predict = make_baseline(args.method, predicted_frames=protocol.predicted_frames,
                                 num_samples=protocol.num_samples)
         name = args.method
@@ -131,7 +140,8 @@ def _train(args: argparse.Namespace) -> None:
         config = RunConfig.load(args.config, method=args.method, variant=args.variant,
                                 seed=args.seed, num_threads=args.threads)
     archive = load_archive(args.data)
-    best = train(config, archive=archive, protocol=get_protocol(args.protocol or "dmmgan"), out=args.out,
+    protocol = get_protocol(args.protocol or dataset_for(archive.skeleton).protocol)
+    best = train(config, archive=archive, protocol=protocol, out=args.out,
                  resume=args.resume, steps=args.steps, minutes=args.minutes,
                  overwrite=args.overwrite)
     print(f"best checkpoint: {best}")
@@ -147,7 +157,7 @@ def _demo(args: argparse.Namespace) -> None:
     from dmmgan.train import train
 
     archive = load_archive(args.data)
-    protocol = get_protocol("dmmgan")
+    protocol = get_protocol(dataset_for(archive.skeleton).protocol)
     out = Path(args.out)
     resume = (out / "last.pt").exists()
     print(f"1/2 training DMMGAN (variant {args.variant}) on {archive.source} for at most {args.minutes:g} minutes "
@@ -171,7 +181,7 @@ def _demo(args: argparse.Namespace) -> None:
     from dmmgan.viz import plot_metrics, predict_scene, save_motion
 
     # A test window a few seconds into a walk, where the futures fan out the most visibly.
-    walks = [i for i, key in enumerate(windows.keys) if "Walking" in key and windows.starts[i] >= 250]
+    walks = [i for i, key in enumerate(windows.keys) if "Walking" in key and windows.starts[i] >= 5 * archive.fps]
     index = walks[0] if walks else 0
     scene = predict_scene(predictor, *_window_motion(windows, index, "test"))
     pictures = [save_motion(scene, out / "futures.gif"), save_motion(scene, out / "futures.png"),
@@ -265,7 +275,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--checkpoint", help="a trained model's checkpoint")
     evaluate.add_argument("--data", default="synthetic", help="an .npz archive, or 'synthetic'")
     evaluate.add_argument("--protocol", choices=list(PROTOCOLS),
-                          help="default: the checkpoint's, or dmmgan")
+                          help="default: the checkpoint's, or the data's (dmmgan; humaneva for HumanEva-I)")
     evaluate.add_argument("--split", choices=["test", "val"], default="test")
     evaluate.add_argument("--json", help="write the report to this JSON file")
     evaluate.add_argument("--save-predictions", help="write all predictions to this .npz")
@@ -280,7 +290,8 @@ def build_parser() -> argparse.ArgumentParser:
     train = commands.add_parser("train", help="train DMMGAN (or an ablation), or a baseline")
     train.add_argument("--data", default="synthetic", help="an .npz archive, or 'synthetic'")
     train.add_argument("--protocol", choices=list(PROTOCOLS),
-                       help="the evaluation protocol to train for (default dmmgan); a resumed run keeps its own")
+                       help="the evaluation protocol to train for (default: the data's, dmmgan or, for "
+                            "HumanEva-I, humaneva); a resumed run keeps its own")
     train.add_argument("--out", required=True, help="the run folder, e.g. runs/NAME")
     train.add_argument("--method", choices=list(METHODS),
                        help="dmmgan (default), dlow (Adapted DLow) or stpotr (deterministic)")
@@ -320,7 +331,7 @@ def build_parser() -> argparse.ArgumentParser:
     visualize.add_argument("--window", type=int, default=0, help="the window's index in --split")
     visualize.add_argument("--key", help="a sequence, e.g. 'S9/Walking 1' (instead of --window)")
     visualize.add_argument("--start", type=int, default=0,
-                           help="with --key: the window's first frame in the source (50 Hz) sequence")
+                           help="with --key: the window's first frame in the source sequence (at its rate)")
     visualize.add_argument("--out", required=True,
                            help=".gif or .mp4 (animation; .mp4 needs ffmpeg) or .png (final poses)")
     visualize.set_defaults(run=_visualize)

@@ -201,15 +201,16 @@ class RunConfig:
         return cls.from_dict({**data, "train": {**data.get("train", {}), **overrides}})
 
     def resolved(self, protocol: Protocol, skeleton: Skeleton) -> "RunConfig":
-        """The config with the protocol's and skeleton's sizes and the variant applied (a
-        deterministic method has no ``num_samples`` field and keeps its one sample)."""
+        """The config with the protocol's and skeleton's sizes, the variant and the split
+        subjects of the skeleton's dataset applied (a deterministic method has no
+        ``num_samples`` field and keeps its one sample)."""
         derived = dict(num_joints=skeleton.num_joints, observed_frames=protocol.observed_frames,
                        predicted_frames=protocol.predicted_frames, num_samples=protocol.num_samples,
                        use_pose_for_hip=self.train.variant != "hip-only", parents=skeleton.parents)
         names = {f.name for f in dataclasses.fields(self.model)}
         model = dataclasses.replace(self.model, **{key: value for key, value in derived.items()
                                                    if key in names})
-        return dataclasses.replace(self, model=model)
+        return dataclasses.replace(self, model=model, split=self.split.resolved(skeleton))
 
     def to_dict(self) -> dict[str, Any]:
         return {"model": asdict(self.model), "train": asdict(self.train), "split": asdict(self.split)}

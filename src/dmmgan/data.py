@@ -5,11 +5,15 @@ Two file formats are read:
 - **The flat motion archive**: an ``.npz`` with one ``(T, J, 3)`` float array per sequence,
   keyed ``"Subject/Action trial"`` (for example ``"S9/Walking 1"``), in metres, z up. It is read
   with ``allow_pickle=False``.
-- **VideoPose3D's** ``data_3d_h36m.npz``: ``positions_3d[subject][action]`` arrays of shape
-  ``(T, 32, 3)`` in metres. Its object arrays need pickle, so pickle is allowed for this one
-  known format only (recognised by its ``positions_3d`` entry), and the 17 joints of
-  :data:`~dmmgan.skeleton.H36M_32_TO_17` are selected. Only open such files from a source you
-  trust.
+- **VideoPose3D's** ``data_3d_h36m.npz`` and ``data_3d_humaneva15.npz``:
+  ``positions_3d[subject][action]`` arrays in metres, z up. Their object arrays need pickle,
+  so pickle is allowed for this one known format only (recognised by its ``positions_3d``
+  entry). Only open such files from a source you trust. The joint count tells the two apart:
+  ``(T, 32, 3)`` is Human3.6M at 50 Hz, whose 17 joints of
+  :data:`~dmmgan.skeleton.H36M_32_TO_17` are selected; ``(T, 15, 3)`` is HumanEva-I at 60 Hz
+  (:data:`~dmmgan.skeleton.HUMANEVA_15`), whose subjects ``"Train/S1"`` ... become
+  ``"Train-S1"`` ..., since ``/`` separates subject and action in a key:
+  ``"Train-S1/Walking 1 chunk0"``.
 
 ``"synthetic"`` instead of a path gives the embedded synthetic archive.
 """
@@ -24,10 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
-from dmmgan.skeleton import H36M_17, H36M_32_TO_17, Skeleton
+from dmmgan.skeleton import H36M_17, H36M_32_TO_17, HUMANEVA_15, Skeleton
 
 SYNTHETIC = "synthetic"
-_KEY = re.compile(r"^(?P<subject>[^/]+)/(?P<action>.+?)(?:\s+(?P<trial>\d+))?$")
+# The trial may carry VideoPose3D's " chunkN" of a HumanEva-I take cut at invalid frames.
+_KEY = re.compile(r"^(?P<subject>[^/]+)/(?P<action>.+?)(?:\s+(?P<trial>\d+(?:\s+chunk\d+)?))?$")
 # Bone lengths of a human in metres are well below this; in millimetres they are far above.
 _MAX_MEDIAN_BONE_METRES = 1.5
 # A bone shorter than this (median over the frames) is no bone: constant or rounded data.
@@ -35,7 +40,10 @@ _MIN_BONE_METRES = 1e-3
 
 
 SUPPORTED_FORMATS = ("the flat motion archive (an .npz of (T, J, 3) arrays keyed 'Subject/Action "
-                     "trial'), VideoPose3D's data_3d_h36m.npz, or 'synthetic'")
+                     "trial'), VideoPose3D's data_3d_h36m.npz or data_3d_humaneva15.npz, or "
+                     "'synthetic'")
+# VideoPose3D's files: joints per frame -> (skeleton, frames per second).
+_VIDEOPOSE3D = {32: (H36M_17, 50.0), 15: (HUMANEVA_15, 60.0)}
 
 
 class UpAxisWarning(UserWarning):
@@ -47,7 +55,8 @@ class DataError(ValueError):
 
 
 def parse_key(key: str) -> tuple[str, str]:
-    """``"S9/Walking 1"`` -> ``("S9", "Walking")``."""
+    """``"S9/Walking 1"`` -> ``("S9", "Walking")``; ``"Train-S1/Jog 1 chunk2"`` ->
+    ``("Train-S1", "Jog")``."""
     match = _KEY.match(key)
     if match is None:
         raise DataError(f"sequence key {key!r} is not of the form 'Subject/Action trial'")
@@ -145,9 +154,12 @@ def _natural(text: str) -> tuple:
     return tuple(int(part) if part.isdigit() else part for part in re.split(r"(\d+)", text))
 
 
-def load_archive(source: str | Path, *, skeleton: Skeleton = H36M_17, fps: float = 50.0,
+def load_archive(source: str | Path, *, skeleton: Skeleton | None = None, fps: float | None = None,
                  synthetic_seed: int = 0) -> MotionArchive:
     """Read a motion archive from ``source``: a path, or ``"synthetic"``.
+
+    ``skeleton`` and ``fps`` default to the format's: a VideoPose3D file's by its joint count,
+    else :data:`~dmmgan.skeleton.H36M_17` at 50 Hz. A VideoPose3D file refuses others.
 
     >>> archive = load_archive("synthetic")
     >>> archive.skeleton.num_joints, archive.fps
@@ -156,8 +168,10 @@ def load_archive(source: str | Path, *, skeleton: Skeleton = H36M_17, fps: float
     if str(source) == SYNTHETIC:
         from dmmgan.synthetic import generate_synthetic_archive
 
+        fps = 50.0 if fps is None else fps
         sequences = generate_synthetic_archive(seed=synthetic_seed, fps=fps)
-        return MotionArchive(sequences=sequences, fps=fps, skeleton=skeleton, source=SYNTHETIC)
+        return MotionArchive(sequences=sequences, fps=fps, skeleton=skeleton or H36M_17,
+                             source=SYNTHETIC)
     path = Path(source)
     if not path.is_file():
         raise FileNotFoundError(f"motion archive {str(path)!r} does not exist")
@@ -170,7 +184,7 @@ def load_archive(source: str | Path, *, skeleton: Skeleton = H36M_17, fps: float
     try:
         with np.load(path, allow_pickle=False) as archive:
             if "positions_3d" in archive.files:
-                sequences = _read_videopose3d(path, skeleton)
+                sequences, skeleton, fps = _read_videopose3d(path, skeleton, fps)
             else:
                 sequences = {key: archive[key] for key in archive.files}
     except DataError:
@@ -183,28 +197,42 @@ def load_archive(source: str | Path, *, skeleton: Skeleton = H36M_17, fps: float
                         f"{SUPPORTED_FORMATS}") from error
     if not sequences:
         raise DataError(f"{str(path)!r} holds no sequences")
-    return MotionArchive(sequences=sequences, fps=fps, skeleton=skeleton, source=str(path))
+    return MotionArchive(sequences=sequences, fps=50.0 if fps is None else fps,
+                         skeleton=skeleton or H36M_17, source=str(path))
 
 
-def _read_videopose3d(path: Path, skeleton: Skeleton) -> dict[str, np.ndarray]:
-    """VideoPose3D's ``positions_3d[subject][action]`` (T, 32, 3) -> flat 17-joint sequences."""
-    if skeleton.num_joints != len(H36M_32_TO_17):
-        raise DataError(
-            f"{str(path)!r} is a VideoPose3D Human3.6M file (17 joints after selection), but the "
-            f"skeleton {skeleton.name!r} has {skeleton.num_joints} joints"
-        )
+def _read_videopose3d(path: Path, skeleton: Skeleton | None, fps: float | None
+                      ) -> tuple[dict[str, np.ndarray], Skeleton, float]:
+    """VideoPose3D's ``positions_3d[subject][action]`` -> flat sequences, their skeleton and
+    rate: ``(T, 32, 3)`` Human3.6M (the 17 joints selected, 50 Hz) or ``(T, 15, 3)``
+    HumanEva-I (60 Hz). ``skeleton`` and ``fps``, when given, must be the file's."""
     # Pickle is allowed here only: this known format stores a dict of dicts in an object array.
     with np.load(path, allow_pickle=True) as archive:
         positions = archive["positions_3d"].item()
-    sequences = {}
+    expected = " or ".join(f"(T, {count}, 3)" for count in _VIDEOPOSE3D)
+    sequences, counts = {}, set()
     for subject, actions in positions.items():
         for action, joints in actions.items():
-            key = f"{subject}/{action}"
+            key = f"{subject.replace('/', '-')}/{action}"
             joints = np.asarray(joints)
-            if joints.ndim != 3 or joints.shape[1:] != (32, 3):
+            if joints.ndim != 3 or joints.shape[-1] != 3 or joints.shape[1] not in _VIDEOPOSE3D:
                 raise DataError(
                     f"sequence {key!r} in {str(path)!r} has shape {joints.shape}; VideoPose3D "
-                    "files hold (T, 32, 3)"
+                    f"files hold {expected} (Human3.6M or HumanEva-I)"
                 )
-            sequences[key] = joints[:, list(H36M_32_TO_17)]
-    return sequences
+            counts.add(joints.shape[1])
+            sequences[key] = joints[:, list(H36M_32_TO_17)] if joints.shape[1] == 32 else joints
+    if len(counts) > 1:
+        raise DataError(f"{str(path)!r} mixes sequences of {sorted(counts)} joints; a VideoPose3D "
+                        "file holds one dataset")
+    own_skeleton, own_fps = _VIDEOPOSE3D[counts.pop()] if counts else (H36M_17, 50.0)
+    if skeleton is not None and skeleton != own_skeleton:
+        raise DataError(
+            f"{str(path)!r} is a VideoPose3D file of skeleton {own_skeleton.name!r} "
+            f"({own_skeleton.num_joints} joints), but the skeleton {skeleton.name!r} has "
+            f"{skeleton.num_joints} joints"
+        )
+    if fps is not None and fps != own_fps:
+        raise DataError(f"{str(path)!r} is a VideoPose3D file of {own_fps:g} Hz motion, not "
+                        f"{fps:g} Hz")
+    return sequences, own_skeleton, own_fps

@@ -1,6 +1,7 @@
 """Evaluation protocols: frame rate, observed and predicted lengths, number of samples.
 
-See ``EVALUATION.md`` in the project docs. Both protocols read 50 Hz source data.
+See ``EVALUATION.md`` in the project docs. ``dmmgan`` and ``dlow`` read 50 Hz source data
+(Human3.6M), ``humaneva`` 60 Hz (HumanEva-I, as DLow defines its benchmark).
 """
 
 from __future__ import annotations
@@ -50,6 +51,8 @@ PROTOCOLS = {
                        predicted_frames=20, num_samples=10),
     "dlow": Protocol(name="dlow", source_fps=50.0, frame_step=1, observed_frames=25,
                      predicted_frames=100, num_samples=50),
+    "humaneva": Protocol(name="humaneva", source_fps=60.0, frame_step=1, observed_frames=15,
+                         predicted_frames=60, num_samples=50),
 }
 
 HORIZONS_SECONDS = (0.5, 1.0, 1.5, 2.0)

@@ -3,8 +3,8 @@
 Domain conventions used everywhere in dmmgan (written down once, here):
 
 - Positions are in **metres**, the **z axis points up**, arrays are batch-first.
-- A motion is an array ``(T, J, 3)`` of global joint positions; joint ``root`` (the hip,
-  index 0 for Human3.6M) carries the global trajectory.
+- A motion is an array ``(T, J, 3)`` of global joint positions; joint ``root`` (the hip or
+  pelvis, index 0 of every skeleton here) carries the global trajectory.
 - **Pose** means the non-root joints minus the root, frame by frame: ``(T, J - 1, 3)``.
 - **Trajectory** (or *hip*) means the root position minus the root position at the last
   observed frame: ``(T, 3)``.
@@ -98,4 +98,17 @@ H36M_17 = Skeleton(
 # The 17 of VideoPose3D's 32 Human3.6M joints that give H36M_17's order.
 H36M_32_TO_17 = (0, 1, 2, 3, 6, 7, 8, 12, 13, 14, 15, 17, 18, 19, 25, 26, 27)
 
-SKELETONS = {H36M_17.name: H36M_17}
+# HumanEva-I's 15 joints in the order of VideoPose3D's ``data_3d_humaneva15.npz``. Unlike
+# H36M_17, the thorax (joint 1) is the parent of both arms and of the head (joint 14): there
+# is no spine joint between the pelvis and the thorax.
+HUMANEVA_15 = Skeleton(
+    name="humaneva-15",
+    joint_names=(
+        "Pelvis", "Thorax", "LShoulder", "LElbow", "LWrist", "RShoulder", "RElbow", "RWrist",
+        "LHip", "LKnee", "LAnkle", "RHip", "RKnee", "RAnkle", "Head",
+    ),
+    parents=(-1, 0, 1, 2, 3, 1, 5, 6, 0, 8, 9, 0, 11, 12, 1),
+    symmetry=((2, 5), (3, 6), (4, 7), (8, 11), (9, 12), (10, 13)),
+)
+
+SKELETONS = {skeleton.name: skeleton for skeleton in (H36M_17, HUMANEVA_15)}

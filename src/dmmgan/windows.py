@@ -5,11 +5,13 @@ rate, phase 0), windows start at ``s = 0, t_obs, 2 t_obs, ...`` while
 ``s + t_obs + t_pred < T``. Training windows start every ``train_stride`` model frames and,
 when the protocol subsamples, use every phase of the subsampling. Validation takes the last
 ``val_fraction`` of each training sequence, so it never touches the test subjects nor overlaps
-the training frames.
+the training frames. The subjects of each split and the takes left out default to those of
+the archive's dataset (:mod:`dmmgan.datasets`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -17,11 +19,10 @@ from functools import cached_property
 import numpy as np
 
 from dmmgan.data import DataError, MotionArchive, parse_key
+from dmmgan.datasets import dataset_for
 from dmmgan.protocols import Protocol
 from dmmgan.skeleton import Skeleton
 
-TRAIN_SUBJECTS = ("S1", "S5", "S6", "S7", "S8")
-TEST_SUBJECTS = ("S9", "S11")
 SPLITS = ("train", "val", "test")
 
 
@@ -29,8 +30,10 @@ SPLITS = ("train", "val", "test")
 class SplitConfig:
     """Which subjects train and test, and how training and validation windows are cut."""
 
-    train_subjects: tuple[str, ...] = TRAIN_SUBJECTS
-    test_subjects: tuple[str, ...] = TEST_SUBJECTS
+    # Empty: the subjects of the archive's dataset (dmmgan.datasets), for example S1, S5, S6,
+    # S7 and S8 against S9 and S11 for Human3.6M; see resolved().
+    train_subjects: tuple[str, ...] = ()
+    test_subjects: tuple[str, ...] = ()
     # The tail of each training sequence held out for validation (hyper-parameters, model
     # selection). 10% keeps ~90% of the training motion while giving ~1,000 validation windows.
     val_fraction: float = 0.1
@@ -45,6 +48,12 @@ class SplitConfig:
         if self.train_stride < 1:
             raise ValueError(f"train_stride must be >= 1, got {self.train_stride}")
 
+    def resolved(self, skeleton: Skeleton) -> "SplitConfig":
+        """This split with the empty subject lists filled in from the dataset of ``skeleton``."""
+        dataset = dataset_for(skeleton)
+        return dataclasses.replace(self, train_subjects=self.train_subjects or dataset.train_subjects,
+                                   test_subjects=self.test_subjects or dataset.test_subjects)
+
 
 @dataclass
 class WindowSet:
@@ -52,8 +61,10 @@ class WindowSet:
 
     ``buffer`` is ``(F, J, 3)``: every (subsampled) sequence end to end. Window ``i`` is
     ``buffer[offsets[i] : offsets[i] + window_frames]``. ``keys[i]`` and ``starts[i]`` give its
-    sequence and its first frame in the source (50 Hz) sequence. ``skeleton`` is the archive's
-    (:func:`make_windows` sets it); the realism metrics of evaluation need it.
+    sequence and its first frame in the source sequence (at the source's rate). ``skipped``
+    are the split's sequences too short for a window, ``excluded`` its takes that the dataset
+    leaves out. ``skeleton`` is the archive's (:func:`make_windows` sets it); the realism
+    metrics of evaluation need it.
     """
 
     protocol: Protocol
@@ -63,6 +74,7 @@ class WindowSet:
     starts: np.ndarray
     skipped: list[str] = field(default_factory=list)
     skeleton: Skeleton | None = None
+    excluded: list[str] = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.offsets)
@@ -87,6 +99,8 @@ class WindowSet:
 
 
 def split_of(key: str, config: SplitConfig) -> str:
+    """``"train"`` or ``"test"``: the split of sequence ``key`` under a resolved ``config``
+    (:meth:`SplitConfig.resolved`)."""
     subject, _ = parse_key(key)
     if subject in config.train_subjects:
         return "train"
@@ -100,7 +114,8 @@ def split_of(key: str, config: SplitConfig) -> str:
 
 def make_windows(archive: MotionArchive, protocol: Protocol, split: str,
                  config: SplitConfig = SplitConfig()) -> WindowSet:
-    """Cut the ``split`` ("train", "val" or "test") of ``archive`` into windows."""
+    """Cut the ``split`` ("train", "val" or "test") of ``archive`` into windows, leaving out
+    the takes that the archive's dataset excludes."""
     if split not in SPLITS:
         raise ValueError(f"unknown split {split!r}; valid: {', '.join(SPLITS)}")
     if archive.fps != protocol.source_fps:
@@ -108,12 +123,17 @@ def make_windows(archive: MotionArchive, protocol: Protocol, split: str,
             f"protocol {protocol.name!r} expects {protocol.source_fps:g} Hz data, but the archive "
             f"{archive.source!r} is at {archive.fps:g} Hz"
         )
+    config = config.resolved(archive.skeleton)
+    left_out = dataset_for(archive.skeleton).excluded
     step, length = protocol.frame_step, protocol.window_frames
-    pieces, offsets, keys, starts, skipped = [], [], [], [], []
+    pieces, offsets, keys, starts, skipped, excluded = [], [], [], [], [], []
     total = 0
     for key, joints in archive.sequences.items():
         sequence_split = split_of(key, config)
         if (sequence_split == "test") != (split == "test"):
+            continue
+        if key in left_out:
+            excluded.append(key)
             continue
         first, last = 0, len(joints)
         if split != "test":
@@ -138,10 +158,12 @@ def make_windows(archive: MotionArchive, protocol: Protocol, split: str,
             skipped.append(key)
     if not pieces:
         wanted = config.test_subjects if split == "test" else config.train_subjects
+        hint = (f" (validation uses the last {config.val_fraction:g} of each training sequence: "
+                "raise [split] val_fraction)" if split == "val" and skipped else "")
         raise DataError(
             f"no {split} windows of {length} frames in {archive.source!r} for protocol "
             f"{protocol.name!r}: {len(skipped)} sequences of the {split} subjects "
-            f"{', '.join(wanted)} are too short; the archive's subjects are "
+            f"{', '.join(wanted)} are too short{hint}; the archive's subjects are "
             f"{', '.join(sorted({parse_key(key)[0] for key in archive.sequences}))}"
         )
     return WindowSet(
@@ -152,4 +174,5 @@ def make_windows(archive: MotionArchive, protocol: Protocol, split: str,
         starts=np.concatenate(starts),
         skipped=skipped,
         skeleton=archive.skeleton,
+        excluded=excluded,
     )
