@@ -40,7 +40,7 @@ from dmmgan.model import DMMGAN
 from dmmgan.predict import Predictor
 from dmmgan.protocols import get_protocol
 from dmmgan.representation import Normalizer
-from dmmgan.skeleton import H36M_17
+from dmmgan.skeleton import H36M_17, H36M_17_TO_HUMANEVA_15, HUMANEVA_15
 from dmmgan.streaming import StreamingPredictor
 from dmmgan.synthetic import generate_synthetic_archive
 
@@ -49,7 +49,8 @@ WARMUP = 5
 
 def untrained_predictor(protocol_name: str) -> Predictor:
     """A predictor of the default sizes with random weights and identity normalisation."""
-    protocol, skeleton = get_protocol(protocol_name), H36M_17
+    protocol = get_protocol(protocol_name)
+    skeleton = HUMANEVA_15 if protocol_name == "humaneva" else H36M_17
     model = DMMGAN(RunConfig().resolved(protocol, skeleton).model).eval()
     pose_dim = (skeleton.num_joints - 1) * 3
     normalizer = Normalizer(pose_mean=np.zeros(pose_dim, np.float32),
@@ -108,8 +109,11 @@ def main(argv: list[str] | None = None) -> None:
     protocol = predictor.protocol
     budget_ms = 1000.0 / protocol.fps
     # A realistic motion at the model's rate (the values do not change the timings).
-    source = generate_synthetic_archive(subjects=("S9",), sequences_per_subject=1, frames=600)
+    source = generate_synthetic_archive(subjects=("S9",), sequences_per_subject=1, frames=600,
+                                        fps=protocol.source_fps)
     motion = next(iter(source.values()))[::protocol.frame_step]
+    if predictor.skeleton.num_joints == HUMANEVA_15.num_joints:
+        motion = motion[:, list(H36M_17_TO_HUMANEVA_15)]
     history = motion[:protocol.observed_frames]
     starts = np.arange(256) % (len(motion) - protocol.observed_frames)
     batch = np.stack([motion[start:start + protocol.observed_frames] for start in starts])

@@ -266,7 +266,9 @@ def test_train_stride(train_archive) -> None:
 
 def test_split_config_rejects_bad_values() -> None:
     with pytest.raises(ValueError, match="both the train and test"):
-        SplitConfig(train_subjects=("S1", "S9"))
+        SplitConfig(train_subjects=("S1", "S9"), test_subjects=("S9", "S11"))
+    with pytest.raises(ValueError, match="both the train and test"):  # with Human3.6M's S9, S11
+        SplitConfig(train_subjects=("S1", "S9")).resolved(H36M_17)
     with pytest.raises(ValueError, match="val_fraction"):
         SplitConfig(val_fraction=1.0)
     with pytest.raises(ValueError, match="train_stride"):

@@ -17,7 +17,7 @@ from dmmgan.data import DataError, load_archive
 from dmmgan.evaluate import hip_joints
 from dmmgan.predict import Predictor
 from dmmgan.protocols import get_protocol
-from dmmgan.skeleton import H36M_17, HUMANEVA_15
+from dmmgan.skeleton import H36M_17, H36M_17_TO_HUMANEVA_15, HUMANEVA_15
 from dmmgan.streaming import StreamingPredictor
 from dmmgan.synthetic import generate_synthetic_archive
 from dmmgan.viz import Scene, predict_scene, save_motion
@@ -30,7 +30,7 @@ HUMANEVA = get_protocol("humaneva")
 
 # HumanEva's joints from the synthetic generator's H36M_17 ones: Pelvis <- Hip, Thorax, the
 # arms, the legs (H36M's "Foot" is the ankle) and Head.
-FROM_H36M_17 = (0, 8, 11, 12, 13, 14, 15, 16, 4, 5, 6, 1, 2, 3, 10)
+FROM_H36M_17 = H36M_17_TO_HUMANEVA_15
 
 # (VideoPose3D subject, action, frames at 60 Hz). Excluded: the three takes with a wrong head;
 # too short for a 75-frame window (which needs T > 75): the 70- and 75-frame ones.
@@ -107,6 +107,14 @@ def test_the_skeleton_is_videopose3ds() -> None:
     assert [child for child, parent in HUMANEVA_15.bones if parent == 0] == [1, 8, 11]
     assert all(names[left][0] == "L" and names[right][0] == "R" for left, right in HUMANEVA_15.symmetry)
     assert hip_joints(HUMANEVA_15) == (8, 11)  # LHip, RHip: the facing of the realism metrics
+    renamed = {"Pelvis": "Hip", "LAnkle": "LFoot", "RAnkle": "RFoot"}
+    assert [H36M_17.joint_names[joint] for joint in FROM_H36M_17] == [renamed.get(name, name) for name in names]
+    # The tree is H36M_17's without the spine (7) and the nose (9), whose children hang from
+    # their parents, the hip (0) and the thorax (8).
+    dropped = {7: 0, 9: 8}
+    for child, parent in HUMANEVA_15.bones:
+        h36m_parent = H36M_17.parents[FROM_H36M_17[child]]
+        assert FROM_H36M_17[parent] == dropped.get(h36m_parent, h36m_parent)
 
 
 def test_the_reader_takes_skeleton_rate_and_keys_from_the_file(humaneva_path, archive) -> None:

@@ -111,4 +111,8 @@ HUMANEVA_15 = Skeleton(
     symmetry=((2, 5), (3, 6), (4, 7), (8, 11), (9, 12), (10, 13)),
 )
 
+# The H36M_17 joints that give HUMANEVA_15's (H36M_17's "Foot" is the ankle): motion of the
+# synthetic generator for HumanEva-I models, in tests and benchmarks.
+H36M_17_TO_HUMANEVA_15 = (0, 8, 11, 12, 13, 14, 15, 16, 4, 5, 6, 1, 2, 3, 10)
+
 SKELETONS = {skeleton.name: skeleton for skeleton in (H36M_17, HUMANEVA_15)}
