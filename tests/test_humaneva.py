@@ -87,9 +87,10 @@ def archive(humaneva_path: Path):
 
 
 def _config(tmp_path: Path, method: str) -> Path:
+    """A TOML file of a tiny model of ``method`` trained for two steps."""
+    table = lambda values: "".join(f"{key} = {json.dumps(value)}\n" for key, value in values.items())
     path = tmp_path / f"{method}.toml"
-    path.write_text("[model]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in TINY_MODELS[method].items())
-                    + "[train]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in TINY_TRAIN.items()))
+    path.write_text(f"[model]\n{table(TINY_MODELS[method])}[train]\n{table(TINY_TRAIN)}")
     return path
 
 
@@ -108,7 +109,8 @@ def test_the_skeleton_is_videopose3ds() -> None:
     assert all(names[left][0] == "L" and names[right][0] == "R" for left, right in HUMANEVA_15.symmetry)
     assert hip_joints(HUMANEVA_15) == (8, 11)  # LHip, RHip: the facing of the realism metrics
     renamed = {"Pelvis": "Hip", "LAnkle": "LFoot", "RAnkle": "RFoot"}
-    assert [H36M_17.joint_names[joint] for joint in FROM_H36M_17] == [renamed.get(name, name) for name in names]
+    assert ([H36M_17.joint_names[joint] for joint in FROM_H36M_17]
+            == [renamed.get(name, name) for name in names])
     # The tree is H36M_17's without the spine (7) and the nose (9), whose children hang from
     # their parents, the hip (0) and the thorax (8).
     dropped = {7: 0, 9: 8}
@@ -243,12 +245,13 @@ def test_baselines_visualize_export_and_streaming(humaneva_path, tmp_path, capsy
     # An animation of three samples over a few frames (all 50 over 75 frames take half a minute).
     motion = load_archive(humaneva_path).sequences["Validate-S2/Jog 1 chunk0"][:75]
     scene = predict_scene(predictor, motion)
-    short = Scene(observed=scene.observed[-2:], future=scene.future[:3], predicted=scene.predicted[:3, :3],
-                  skeleton=scene.skeleton, fps=scene.fps)
+    short = Scene(observed=scene.observed[-2:], future=scene.future[:3],
+                  predicted=scene.predicted[:3, :3], skeleton=scene.skeleton, fps=scene.fps)
     with Image.open(save_motion(short, tmp_path / "jog.gif")) as gif:
         assert gif.n_frames == 5
 
-    histories = make_windows(load_archive(humaneva_path), HUMANEVA, "test").gather(np.array([0, 7, 20]))[:, :15]
+    test = make_windows(load_archive(humaneva_path), HUMANEVA, "test")
+    histories = test.gather(np.array([0, 7, 20]))[:, :15]  # (3, T_obs, J, 3) = (3, 15, 15, 3)
     scripted = tmp_path / "model.pt"
     main(["export", "--checkpoint", checkpoint, "--format", "torchscript", "--out", str(scripted)])
     assert "history (B, 15, 15, 3) -> joints (B, 50, 60, 15, 3)" in capsys.readouterr().out

@@ -181,7 +181,8 @@ def _demo(args: argparse.Namespace) -> None:
     from dmmgan.viz import plot_metrics, predict_scene, save_motion
 
     # A test window a few seconds into a walk, where the futures fan out the most visibly.
-    walks = [i for i, key in enumerate(windows.keys) if "Walking" in key and windows.starts[i] >= 5 * archive.fps]
+    walks = [i for i, key in enumerate(windows.keys)
+             if "Walking" in key and windows.starts[i] >= 5 * archive.fps]
     index = walks[0] if walks else 0
     scene = predict_scene(predictor, *_window_motion(windows, index, "test"))
     pictures = [save_motion(scene, out / "futures.gif"), save_motion(scene, out / "futures.png"),

@@ -11,9 +11,8 @@ the archive's dataset (:mod:`dmmgan.datasets`).
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -51,8 +50,8 @@ class SplitConfig:
     def resolved(self, skeleton: Skeleton) -> "SplitConfig":
         """This split with the empty subject lists filled in from the dataset of ``skeleton``."""
         dataset = dataset_for(skeleton)
-        return dataclasses.replace(self, train_subjects=self.train_subjects or dataset.train_subjects,
-                                   test_subjects=self.test_subjects or dataset.test_subjects)
+        return replace(self, train_subjects=self.train_subjects or dataset.train_subjects,
+                       test_subjects=self.test_subjects or dataset.test_subjects)
 
 
 @dataclass
