@@ -405,11 +405,12 @@ def test_load_archive_reads_a_bvh_at_its_rate_and_windows_resample_it(tmp_path) 
     assert archive.sequences["S9/walk"].shape == (720, 17, 3)
     for protocol in PROTOCOLS.values():
         windows = make_windows(archive, protocol, "test")
-        # 720 frames at 120 Hz span 5.99 s: 300 frames at 50 Hz.
-        assert windows.buffer.shape[0] == 300 // protocol.frame_step
-        # The root walks at 1.2 m/s along -y: at 50 Hz frame s it is at -1.2 s / 50.
+        # 720 frames at 120 Hz span 5.99 s: 300 frames at 50 Hz, 360 at 60 Hz (humaneva).
+        assert windows.buffer.shape[0] == {50.0: 300, 60.0: 360}[protocol.source_fps] // protocol.frame_step
+        # The root walks at 1.2 m/s along -y: at source frame s it is at -1.2 s / source_fps.
         hip = windows.gather()[:, :, 0]  # (W, T, 3)
-        times = (windows.starts[:, None] + np.arange(protocol.window_frames) * protocol.frame_step) / 50
+        times = ((windows.starts[:, None] + np.arange(protocol.window_frames) * protocol.frame_step)
+                 / protocol.source_fps)
         np.testing.assert_allclose(hip[..., 1], -1.2 * times, atol=1e-5)
         np.testing.assert_allclose(hip[..., 2], 0.95 - 0.08, atol=1e-5)
     with pytest.raises(DataError, match="at 120 Hz .*not 50 Hz"):
@@ -468,4 +469,4 @@ def test_an_unknown_format_lists_the_supported_ones(tmp_path) -> None:
         load_archive(path)
     with pytest.raises(ValueError, match="option.s. units do not apply to 'synthetic'"):
         load_archive("synthetic", units="cm")
-    assert SplitConfig().test_subjects == ("S9", "S11") and math.isclose(UNITS["cmu"], 0.056444, rel_tol=1e-4)
+    assert SplitConfig().resolved(H36M_17).test_subjects == ("S9", "S11") and math.isclose(UNITS["cmu"], 0.056444, rel_tol=1e-4)

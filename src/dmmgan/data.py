@@ -5,11 +5,15 @@ These sources are read (:data:`SUPPORTED_FORMATS`):
 - **The flat motion archive**: an ``.npz`` with one ``(T, J, 3)`` float array per sequence,
   keyed ``"Subject/Action trial"`` (for example ``"S9/Walking 1"``), in metres, z up. It is read
   with ``allow_pickle=False``.
-- **VideoPose3D's** ``data_3d_h36m.npz``: ``positions_3d[subject][action]`` arrays of shape
-  ``(T, 32, 3)`` in metres. Its object arrays need pickle, so pickle is allowed for this one
-  known format only (recognised by its ``positions_3d`` entry), and the 17 joints of
-  :data:`~dmmgan.skeleton.H36M_32_TO_17` are selected. Only open such files from a source you
-  trust.
+- **VideoPose3D's** ``data_3d_h36m.npz`` and ``data_3d_humaneva15.npz``:
+  ``positions_3d[subject][action]`` arrays in metres, z up. Their object arrays need pickle,
+  so pickle is allowed for this one known format only (recognised by its ``positions_3d``
+  entry). Only open such files from a source you trust. The joint count tells the two apart:
+  ``(T, 32, 3)`` is Human3.6M at 50 Hz, whose 17 joints of
+  :data:`~dmmgan.skeleton.H36M_32_TO_17` are selected; ``(T, 15, 3)`` is HumanEva-I at 60 Hz
+  (:data:`~dmmgan.skeleton.HUMANEVA_15`), whose subjects ``"Train/S1"`` ... become
+  ``"Train-S1"`` ..., since ``/`` separates subject and action in a key:
+  ``"Train-S1/Walking 1 chunk0"``.
 - **BVH motion capture**: a ``.bvh`` file, or a folder of them, through
   :mod:`dmmgan.readers.bvh` (forward kinematics, the 17 joints by a joint map, metres, z up)
   at the file's rate.
@@ -30,10 +34,11 @@ from pathlib import Path
 
 import numpy as np
 
-from dmmgan.skeleton import H36M_17, H36M_32_TO_17, Skeleton
+from dmmgan.skeleton import H36M_17, H36M_32_TO_17, HUMANEVA_15, Skeleton
 
 SYNTHETIC = "synthetic"
-_KEY = re.compile(r"^(?P<subject>[^/]+)/(?P<action>.+?)(?:\s+(?P<trial>\d+))?$")
+# The trial may carry VideoPose3D's " chunkN" of a HumanEva-I take cut at invalid frames.
+_KEY = re.compile(r"^(?P<subject>[^/]+)/(?P<action>.+?)(?:\s+(?P<trial>\d+(?:\s+chunk\d+)?))?$")
 # Bone lengths of a human in metres are well below this; in millimetres they are far above.
 _MAX_MEDIAN_BONE_METRES = 1.5
 # A bone shorter than this (median over the frames) is no bone: constant or rounded data.
@@ -42,12 +47,14 @@ _MIN_BONE_METRES = 1e-3
 
 SUPPORTED_FORMATS = (
     "the flat motion archive (an .npz of (T, J, 3) arrays keyed 'Subject/Action trial')",
-    "VideoPose3D's data_3d_h36m.npz",
+    "VideoPose3D's data_3d_h36m.npz or data_3d_humaneva15.npz",
     "BVH motion capture (a .bvh file or a folder of them)",
     "a .csv of joint positions (columns <joint>_x, _y, _z and an optional time)",
     "the .json of the ZED SDK's body tracking export",
     "'synthetic'",
 )
+# VideoPose3D's files: joints per frame -> (skeleton, frames per second).
+_VIDEOPOSE3D = {32: (H36M_17, 50.0), 15: (HUMANEVA_15, 60.0)}
 # The options of each reader (a folder is read as BVH files).
 _READER_OPTIONS = {
     ".bvh": ("joint_map", "units", "scale", "up", "subject"),
@@ -65,7 +72,8 @@ class DataError(ValueError):
 
 
 def parse_key(key: str) -> tuple[str, str]:
-    """``"S9/Walking 1"`` -> ``("S9", "Walking")``."""
+    """``"S9/Walking 1"`` -> ``("S9", "Walking")``; ``"Train-S1/Jog 1 chunk2"`` ->
+    ``("Train-S1", "Jog")``."""
     match = _KEY.match(key)
     if match is None:
         raise DataError(f"sequence key {key!r} is not of the form 'Subject/Action trial'")
@@ -165,12 +173,14 @@ def _natural(text: str) -> tuple:
     return tuple(int(part) if part.isdigit() else part for part in re.split(r"(\d+)", text))
 
 
-def load_archive(source: str | Path, *, skeleton: Skeleton = H36M_17, fps: float | None = None,
+def load_archive(source: str | Path, *, skeleton: Skeleton | None = None, fps: float | None = None,
                  synthetic_seed: int = 0, **options) -> MotionArchive:
     """Read a motion archive from ``source``: a path (see :data:`SUPPORTED_FORMATS`), or
     ``"synthetic"``.
 
-    ``fps`` is the frame rate of a source that does not record it (an .npz, "synthetic":
+    ``skeleton`` defaults to the format's: a VideoPose3D file's by its joint count (which
+    refuses another), else :data:`~dmmgan.skeleton.H36M_17`. ``fps`` is the frame rate of a
+    source that does not record it (a VideoPose3D file's is known; an .npz, "synthetic":
     50 by default; a .csv without a time column: required). A BVH file's rate is its own, and
     a timestamped source (a .csv with a time column, ZED's .json) is resampled to ``fps``, by
     default the rate of its timestamps. ``options`` go to the format's reader, and one that
@@ -197,29 +207,31 @@ def load_archive(source: str | Path, *, skeleton: Skeleton = H36M_17, fps: float
     if suffix == ".bvh":
         from dmmgan.readers.bvh import read_bvh_archive
 
-        return read_bvh_archive(path, skeleton=skeleton, fps=fps, **options)
+        return read_bvh_archive(path, skeleton=skeleton or H36M_17, fps=fps, **options)
     if str(source) == SYNTHETIC:
         from dmmgan.synthetic import generate_synthetic_archive
 
         fps = 50.0 if fps is None else fps
         sequences = generate_synthetic_archive(seed=synthetic_seed, fps=fps)
-        return MotionArchive(sequences=sequences, fps=fps, skeleton=skeleton, source=SYNTHETIC)
+        return MotionArchive(sequences=sequences, fps=fps, skeleton=skeleton or H36M_17,
+                             source=SYNTHETIC)
     if not path.is_file():
         raise FileNotFoundError(f"motion archive {str(path)!r} does not exist")
     if suffix == ".csv":
         from dmmgan.readers.csv import read_csv_motion
 
+        skeleton = skeleton or H36M_17
         sequences, fps = read_csv_motion(path, skeleton=skeleton, fps=fps, **options)
         return MotionArchive(sequences=sequences, fps=fps, skeleton=skeleton, source=str(path))
     if suffix == ".json":
         from dmmgan.readers.zed import read_zed_json
 
+        skeleton = skeleton or H36M_17
         if skeleton != H36M_17:
             raise DataError(f"{str(path)!r}: ZED body tracking is read as the {H36M_17.name!r} "
                             f"skeleton, not {skeleton.name!r}")
         sequences, fps = read_zed_json(path, fps=fps, **options)
         return MotionArchive(sequences=sequences, fps=fps, skeleton=skeleton, source=str(path))
-    fps = 50.0 if fps is None else fps
     if not zipfile.is_zipfile(path):
         with open(path, "rb") as file:
             npy = file.read(6) == b"\x93NUMPY"
@@ -229,7 +241,7 @@ def load_archive(source: str | Path, *, skeleton: Skeleton = H36M_17, fps: float
     try:
         with np.load(path, allow_pickle=False) as archive:
             if "positions_3d" in archive.files:
-                sequences = _read_videopose3d(path, skeleton)
+                sequences, skeleton, fps = _read_videopose3d(path, skeleton, fps)
             else:
                 sequences = {key: archive[key] for key in archive.files}
     except DataError:
@@ -242,28 +254,42 @@ def load_archive(source: str | Path, *, skeleton: Skeleton = H36M_17, fps: float
                         f"{'; '.join(SUPPORTED_FORMATS)}") from error
     if not sequences:
         raise DataError(f"{str(path)!r} holds no sequences")
-    return MotionArchive(sequences=sequences, fps=fps, skeleton=skeleton, source=str(path))
+    return MotionArchive(sequences=sequences, fps=50.0 if fps is None else fps,
+                         skeleton=skeleton or H36M_17, source=str(path))
 
 
-def _read_videopose3d(path: Path, skeleton: Skeleton) -> dict[str, np.ndarray]:
-    """VideoPose3D's ``positions_3d[subject][action]`` (T, 32, 3) -> flat 17-joint sequences."""
-    if skeleton.num_joints != len(H36M_32_TO_17):
-        raise DataError(
-            f"{str(path)!r} is a VideoPose3D Human3.6M file (17 joints after selection), but the "
-            f"skeleton {skeleton.name!r} has {skeleton.num_joints} joints"
-        )
+def _read_videopose3d(path: Path, skeleton: Skeleton | None, fps: float | None
+                      ) -> tuple[dict[str, np.ndarray], Skeleton, float]:
+    """VideoPose3D's ``positions_3d[subject][action]`` -> flat sequences, their skeleton and
+    rate: ``(T, 32, 3)`` Human3.6M (the 17 joints selected, 50 Hz) or ``(T, 15, 3)``
+    HumanEva-I (60 Hz). ``skeleton`` and ``fps``, when given, must be the file's."""
     # Pickle is allowed here only: this known format stores a dict of dicts in an object array.
     with np.load(path, allow_pickle=True) as archive:
         positions = archive["positions_3d"].item()
-    sequences = {}
+    expected = " or ".join(f"(T, {count}, 3)" for count in _VIDEOPOSE3D)
+    sequences, counts = {}, set()
     for subject, actions in positions.items():
         for action, joints in actions.items():
-            key = f"{subject}/{action}"
+            key = f"{subject.replace('/', '-')}/{action}"
             joints = np.asarray(joints)
-            if joints.ndim != 3 or joints.shape[1:] != (32, 3):
+            if joints.ndim != 3 or joints.shape[-1] != 3 or joints.shape[1] not in _VIDEOPOSE3D:
                 raise DataError(
                     f"sequence {key!r} in {str(path)!r} has shape {joints.shape}; VideoPose3D "
-                    "files hold (T, 32, 3)"
+                    f"files hold {expected} (Human3.6M or HumanEva-I)"
                 )
-            sequences[key] = joints[:, list(H36M_32_TO_17)]
-    return sequences
+            counts.add(joints.shape[1])
+            sequences[key] = joints[:, list(H36M_32_TO_17)] if joints.shape[1] == 32 else joints
+    if len(counts) > 1:
+        raise DataError(f"{str(path)!r} mixes sequences of {sorted(counts)} joints; a VideoPose3D "
+                        "file holds one dataset")
+    own_skeleton, own_fps = _VIDEOPOSE3D[counts.pop()] if counts else (H36M_17, 50.0)
+    if skeleton is not None and skeleton != own_skeleton:
+        raise DataError(
+            f"{str(path)!r} is a VideoPose3D file of skeleton {own_skeleton.name!r} "
+            f"({own_skeleton.num_joints} joints), but the skeleton {skeleton.name!r} has "
+            f"{skeleton.num_joints} joints"
+        )
+    if fps is not None and fps != own_fps:
+        raise DataError(f"{str(path)!r} is a VideoPose3D file of {own_fps:g} Hz motion, not "
+                        f"{fps:g} Hz")
+    return sequences, own_skeleton, own_fps
