@@ -14,6 +14,7 @@ from dmmgan.baselines import BASELINES
 from dmmgan.checkpoint import CheckpointError
 from dmmgan.config import VARIANTS
 from dmmgan.data import DataError, MotionArchive, load_archive
+from dmmgan.devices import resolve_device
 from dmmgan.methods import METHODS
 from dmmgan.protocols import PROTOCOLS, Protocol, get_protocol
 from dmmgan.windows import SPLITS, SplitConfig, make_windows, split_of
@@ -78,6 +79,7 @@ def _evaluate(args: argparse.Namespace) -> None:
                          f"--method ({', '.join(BASELINES)})")
     if args.checkpoint is not None and args.method is not None and not trained:
         raise SystemExit("dmmgan evaluate: give a baseline --method or a --checkpoint, not both")
+    resolve_device(args.device)  # a GPU asked for but missing is an error before any work
     archive = load_archive(args.data)
     if args.checkpoint is not None:
         import torch
@@ -85,7 +87,7 @@ def _evaluate(args: argparse.Namespace) -> None:
         from dmmgan.predict import Predictor
 
         torch.manual_seed(args.seed)  # a stochastic method (DLow) draws from the global generator
-        predictor = Predictor.from_checkpoint(args.checkpoint)
+        predictor = Predictor.from_checkpoint(args.checkpoint, device=args.device)
         if trained and not isinstance(predictor.model.config, METHODS[args.method]):
             raise SystemExit(f"dmmgan evaluate: {args.checkpoint!r} is not a {args.method} model")
         protocol = predictor.protocol
@@ -95,7 +97,7 @@ def _evaluate(args: argparse.Namespace) -> None:
         checkpoint = Path(args.checkpoint)
         # runs/NAME/best.pt is named NAME; any other file by its own name.
         name = checkpoint.parent.name if checkpoint.stem in ("best", "last") else checkpoint.stem
-        predict = predictor.predict_numpy
+        predict = _with_precision(predictor.predict_numpy, predictor.device, args.precision)
     else:
         protocol = get_protocol(args.protocol or "dmmgan")
         predict = make_baseline(args.method, predicted_frames=protocol.predicted_frames,
@@ -118,10 +120,27 @@ def _evaluate(args: argparse.Namespace) -> None:
         print(f"wrote {args.save_predictions}")
 
 
+def _with_precision(predict, device, precision: str):
+    """``predict`` run under :func:`dmmgan.devices.autocast`."""
+    from dmmgan.devices import autocast
+
+    def run(observed: np.ndarray) -> np.ndarray:
+        with autocast(device, precision):
+            return predict(observed)
+
+    return run
+
+
 def _train(args: argparse.Namespace) -> None:
     from dmmgan.config import RunConfig
+    from dmmgan.distributed import Processes, launch
     from dmmgan.train import train
 
+    resolve_device(args.device)
+    if args.nproc > 1:
+        if Processes.from_environment().distributed:
+            raise SystemExit("dmmgan train: --nproc starts torchrun; under torchrun, leave it out")
+        raise SystemExit(launch(args.nproc, _without_option(args.argv, "--nproc")))
     if args.resume and (args.config or args.method or args.variant or args.seed is not None
                         or args.protocol is not None):
         raise SystemExit("dmmgan train: a resumed run keeps its saved config and protocol; only "
@@ -133,8 +152,22 @@ def _train(args: argparse.Namespace) -> None:
     archive = load_archive(args.data)
     best = train(config, archive=archive, protocol=get_protocol(args.protocol or "dmmgan"), out=args.out,
                  resume=args.resume, steps=args.steps, minutes=args.minutes,
-                 overwrite=args.overwrite)
-    print(f"best checkpoint: {best}")
+                 overwrite=args.overwrite, device=args.device, precision=args.precision)
+    if Processes.from_environment().is_main:
+        print(f"best checkpoint: {best}")
+
+
+def _without_option(arguments: list[str], option: str) -> list[str]:
+    """``arguments`` less ``option VALUE`` and ``option=VALUE``."""
+    kept, skip = [], False
+    for argument in arguments:
+        if skip:
+            skip = False
+        elif argument == option:
+            skip = True
+        elif not argument.startswith(option + "="):
+            kept.append(argument)
+    return kept
 
 
 def _demo(args: argparse.Namespace) -> None:
@@ -240,6 +273,16 @@ class _DefaultsFormatter(argparse.HelpFormatter):
         return text
 
 
+def _add_device_options(parser: argparse.ArgumentParser) -> None:
+    from dmmgan.devices import DEVICES, PRECISIONS
+
+    parser.add_argument("--device", default="cpu",
+                        help=f"{', '.join(DEVICES)} or cuda:N; auto is cuda when torch sees a GPU")
+    parser.add_argument("--precision", choices=PRECISIONS, default="fp32",
+                        help="bf16: bfloat16 autocast of the forward passes (for GPUs; on most "
+                             "CPUs it is slower)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     formatter = _DefaultsFormatter
     parser = argparse.ArgumentParser(prog="dmmgan", description=__doc__, formatter_class=formatter)
@@ -275,6 +318,7 @@ def build_parser() -> argparse.ArgumentParser:
                           help="seeds the random draws of a stochastic method (DLow)")
     evaluate.add_argument("--no-realism", action="store_true",
                           help="skip the pose realism metrics (which need the training split)")
+    _add_device_options(evaluate)
     evaluate.set_defaults(run=_evaluate)
 
     train = commands.add_parser("train", help="train DMMGAN (or an ablation), or a baseline")
@@ -292,6 +336,11 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--resume", action="store_true", help="continue the run in --out")
     train.add_argument("--overwrite", action="store_true",
                        help="start afresh in an --out that holds an earlier run, deleting it")
+    _add_device_options(train)
+    train.add_argument("--nproc", type=_positive_int, default=1,
+                       help="train data-parallel in this many processes on this machine (through "
+                            "torchrun; each takes batch_size / NPROC windows of every step; on "
+                            "CUDA, one GPU each); a resumed run needs the number it started with")
     train.set_defaults(run=_train)
 
     demo = commands.add_parser("demo", help="train a small DMMGAN and compare it with the baselines")
@@ -335,6 +384,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
+    args.argv = sys.argv[1:] if argv is None else list(argv)  # what --nproc hands to torchrun
     if getattr(args, "threads", None):
         import torch
 

@@ -77,9 +77,13 @@ def teacher_forcing_loss(teacher_forced: Tensor, target: Tensor,
 
 
 def multimodal_loss(pred: Tensor, futures: Tensor, valid: Tensor, *, distance: Tensor,
-                    weights: Tensor | None = None) -> Tensor:
+                    weights: Tensor | None = None, count: Tensor | None = None) -> Tensor:
     """Multimodal pseudo ground truth: each valid future is matched to its nearest sample,
     and that sample gets the (weighted) MSE to it; the mean over valid futures (0 if none).
+
+    The sum is divided by ``count``, by default the number of valid futures (at least 1); a
+    process of a distributed run passes the mean count over the processes, so that the
+    average of the processes' losses is the whole batch's mean.
 
     pred ``(B, N, T, D)``, futures ``(B, K, T, D)``, valid ``(B, K)`` bool, distance
     ``(B, K, N)`` (no gradient needed: it only picks the match), ``weights (D,)`` -> scalar.
@@ -90,7 +94,9 @@ def multimodal_loss(pred: Tensor, futures: Tensor, valid: Tensor, *, distance: T
     if weights is not None:
         squared = squared * weights
     per_future = squared.mean(dim=(-2, -1))  # (B, K)
-    return (per_future * valid).sum() / valid.sum().clamp_min(1)
+    if count is None:
+        count = valid.sum().clamp_min(1)
+    return (per_future * valid).sum() / count
 
 
 def similarity_loss(pred_pose: Tensor, *, epsilon: float | Tensor, variant: str = "paper",
@@ -182,6 +188,7 @@ def gradient_penalty(
     fake: Tensor,
     *,
     generator: torch.Generator | None = None,
+    alpha: Tensor | None = None,
 ) -> Tensor:
     """WGAN-GP penalty ``E[(|| grad_x f(x) ||_2 - 1)^2]`` at ``x = a real + (1 - a) fake``.
 
@@ -189,13 +196,16 @@ def gradient_penalty(
     ``fake`` are detached (the penalty trains the critic only) and the gradient is built with
     ``create_graph=True`` so the penalty can be backpropagated into the critic. For a
     conditional critic pass a closure binding the observed history, e.g.
-    ``lambda future: critic(observed, future)``. ``generator`` draws ``a`` (on its device).
+    ``lambda future: critic(observed, future)``. ``generator`` draws ``a`` (on its device), unless ``alpha (B,)`` gives it.
 
     critic ``(B, ...) -> (B,)``, real and fake ``(B, ...)`` -> scalar.
     """
-    draw_device = real.device if generator is None else generator.device
-    alpha = torch.rand(real.shape[0], generator=generator, device=draw_device, dtype=real.dtype)
-    alpha = alpha.to(real.device).view(-1, *([1] * (real.dim() - 1)))
+    if alpha is None:
+        draw_device = real.device if generator is None else generator.device
+        alpha = torch.rand(real.shape[0], generator=generator, device=draw_device, dtype=real.dtype)
+    if alpha.shape != real.shape[:1]:
+        raise ValueError(f"alpha must have shape ({real.shape[0]},), one per item, got {tuple(alpha.shape)}")
+    alpha = alpha.to(real.device, real.dtype).view(-1, *([1] * (real.dim() - 1)))
     mixed = (alpha * real.detach() + (1 - alpha) * fake.detach()).requires_grad_(True)
     (gradient,) = torch.autograd.grad(critic(mixed).sum(), mixed, create_graph=True)
     return (torch.linalg.vector_norm(gradient.flatten(1), dim=1) - 1).pow(2).mean()

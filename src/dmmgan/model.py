@@ -368,6 +368,7 @@ class PoseModule(nn.Module):
         *,
         ratio: float,
         generator: torch.Generator | None = None,
+        draws: Tensor | None = None,
     ) -> Tensor:
         """Roll out one sample per batch item with teacher forcing.
 
@@ -375,7 +376,9 @@ class PoseModule(nn.Module):
         sample_index ``(B,)`` long, the sample to roll out for each item (the best one, Γ).
         At every step after the first, each item independently (Bernoulli(``ratio``)) gets the
         ground-truth previous frame instead of its own prediction. ``ratio=0`` reproduces
-        ``forward(observed_pose)[b, sample_index[b]]``. Returns ``(B, T_pred, P)``.
+        ``forward(observed_pose)[b, sample_index[b]]``. The coin flips are ``draws < ratio``
+        for uniform ``draws (B, T_pred - 1)``, drawn from ``generator`` unless given (a
+        distributed run draws them for the whole global batch). Returns ``(B, T_pred, P)``.
         """
         if not 0.0 <= ratio <= 1.0:
             raise ValueError(f"teacher forcing ratio must be in [0, 1], got {ratio!r}")
@@ -385,8 +388,10 @@ class PoseModule(nn.Module):
         rows = torch.arange(batch, device=priors.device)
         prior = priors[rows, sample_index]  # (B, Z)
         last_pose = observed_pose[:, -1]  # (B, P)
-        draw_device = observed_pose.device if generator is None else generator.device
-        draws = torch.rand(batch, steps - 1, generator=generator, device=draw_device)
+        if draws is None:
+            draw_device = observed_pose.device if generator is None else generator.device
+            draws = torch.rand(batch, steps - 1, generator=generator, device=draw_device)
+        check_shape("draws", draws, (batch, steps - 1))
         feed_teacher = (draws < ratio).to(observed_pose.device)  # (B, T_pred - 1)
         if self.config.share_generators:
             return self.generators[0](prior, last_pose, steps, teacher_pose, feed_teacher,
@@ -513,6 +518,7 @@ class DMMGAN(nn.Module):
         *,
         ratio: float,
         generator: torch.Generator | None = None,
+        draws: Tensor | None = None,
     ) -> Tensor:
         """Teacher-forced pose roll-out of one sample per item, see
         :meth:`PoseModule.rollout_teacher_forced`. observed_pose ``(B, T_obs, P)``,
@@ -523,8 +529,8 @@ class DMMGAN(nn.Module):
         check_shape("teacher_pose", teacher_pose, (batch, cfg.predicted_frames, cfg.pose_dim))
         check_shape("sample_index", sample_index, (batch,))
         return self.pose_module.rollout_teacher_forced(
-            observed_pose, teacher_pose, sample_index, ratio=ratio, generator=generator
-        )
+            observed_pose, teacher_pose, sample_index, ratio=ratio, generator=generator,
+            draws=draws)
 
     def _check_observed(self, observed_pose: Tensor, observed_hip: Tensor) -> None:
         cfg = self.config

@@ -14,7 +14,7 @@ not saved in checkpoints.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -52,17 +52,28 @@ class MultimodalPool:
                    future=pose[:, t_obs:].contiguous(), sequence=sequences[chosen],
                    window_sequence=sequences, threshold=threshold, count=count)
 
-    def neighbours(self, last_pose: Tensor, window: Tensor, generator: torch.Generator
-                   ) -> tuple[Tensor, Tensor]:
+    def to(self, device: torch.device) -> "MultimodalPool":
+        """This pool with its tensors on ``device``."""
+        return replace(self, last_pose=self.last_pose.to(device), future=self.future.to(device),
+                       sequence=self.sequence.to(device),
+                       window_sequence=self.window_sequence.to(device))
+
+    def neighbours(self, last_pose: Tensor, window: Tensor, generator: torch.Generator | None = None,
+                   *, scores: Tensor | None = None) -> tuple[Tensor, Tensor]:
         """For a batch's last observed poses ``(B, P)`` (metres) and window indices ``(B,)``:
-        up to ``count`` random pool futures of other sequences within ``threshold``.
+        up to ``count`` random pool futures of other sequences within ``threshold``, in the
+        order of uniform random ``scores (B, R)``, drawn from ``generator`` unless given.
 
         Returns ``futures (B, count, T_pred, P)`` (normalised) and ``valid (B, count)`` bool.
         """
         close = torch.cdist(last_pose, self.last_pose) < self.threshold  # (B, R)
         close &= self.window_sequence[window][:, None] != self.sequence[None]
         # A random order among the close ones: random scores, -1 for the others.
-        scores = torch.rand(close.shape, generator=generator).masked_fill(~close, -1.0)
+        if scores is None:
+            scores = torch.rand(close.shape, generator=generator)
+        if scores.shape != close.shape:
+            raise ValueError(f"scores must have shape {tuple(close.shape)}, got {tuple(scores.shape)}")
+        scores = scores.to(close.device).masked_fill(~close, -1.0)
         top, index = scores.topk(self.count, dim=1)  # (B, count)
         return self.future[index], top >= 0
 

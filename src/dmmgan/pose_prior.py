@@ -64,6 +64,11 @@ class PosePrior:
         return cls(bank=torch.from_numpy(bank), margin=margin, left_hip=left - 1,
                    right_hip=right - 1)
 
+    def to(self, device: torch.device) -> "PosePrior":
+        """This prior with its bank on ``device``."""
+        return PosePrior(bank=self.bank.to(device), margin=self.margin, left_hip=self.left_hip,
+                         right_hip=self.right_hip)
+
     def loss(self, pose: Tensor) -> Tensor:
         """Hip-relative ``pose (..., P)`` in metres (any leading shape) -> the scalar prior."""
         canonical = canonical_pose_tensor(pose.unflatten(-1, (-1, 3)), left_hip=self.left_hip,

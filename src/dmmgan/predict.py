@@ -23,6 +23,7 @@ import torch
 from dmmgan.checkpoint import CheckpointError, load_checkpoint, load_state
 from dmmgan.config import ConfigError, RunConfig
 from dmmgan.data import validate_joints
+from dmmgan.devices import resolve_device
 from dmmgan.missing import MissingJointsWarning, fill_missing_joints
 from dmmgan.methods import build_model
 from dmmgan.protocols import Protocol
@@ -91,13 +92,14 @@ class Predictor:
     """A trained model (any method of :mod:`dmmgan.methods`) with its normalisation, protocol
     and skeleton.
 
-    ``stats`` holds the normalisation statistics as tensors on ``device``. The model is used in
-    whatever mode it is in; :meth:`from_checkpoint` puts it in eval mode.
+    ``stats`` holds the normalisation statistics as tensors on ``device``: ``cpu``, ``cuda``
+    (``cuda:N``) or ``auto`` (CUDA when available; :func:`dmmgan.devices.resolve_device`). The
+    model is used in whatever mode it is in; :meth:`from_checkpoint` puts it in eval mode.
     """
 
     def __init__(self, *, model: torch.nn.Module, normalizer: Normalizer, protocol: Protocol,
                  skeleton: Skeleton, device: str | torch.device = "cpu") -> None:
-        self.device = torch.device(device)
+        self.device = resolve_device(device)
         self.model = model.to(self.device)
         self.normalizer = normalizer
         self.protocol = protocol
@@ -149,7 +151,7 @@ class Predictor:
         origin = observed[:, -1:, :1]  # (B, 1, 1, 3)
         history = torch.as_tensor((observed - origin).astype(np.float32), device=self.device)
         pose, hip = self.model(*self.encode(history))
-        local = self.decode(pose, hip, history[:, -1, 0]).cpu().numpy()  # about the origin
+        local = self.decode(pose, hip, history[:, -1, 0]).float().cpu().numpy()  # about the origin
         return local + origin[:, None]
 
     def __call__(self, history: np.ndarray | torch.Tensor, num_samples: int | None = None,

@@ -19,14 +19,23 @@ A run folder holds:
 
 A run killed at any moment resumes from ``last.pt`` and loses at most the steps since it; all
 random states are restored, so the resumed run continues exactly as if never stopped.
+
+A run trains on one device (``device``: CPU or one GPU, :mod:`dmmgan.devices`), in float32 or
+with bfloat16 autocast (``precision``), in one process or in K processes started by torchrun
+that split each global batch (:mod:`dmmgan.distributed`). Every random draw of a step is made
+for the whole global batch by :func:`batch_draw`, so K processes see the same windows, noise
+and interpolations as one.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import time
-from dataclasses import dataclass
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -38,12 +47,15 @@ from dmmgan import losses
 from dmmgan.checkpoint import CheckpointError, load_checkpoint, load_state, save_checkpoint
 from dmmgan.config import RunConfig
 from dmmgan.data import MotionArchive
+from dmmgan.devices import autocast, check_precision, resolve_device
+from dmmgan.distributed import (Processes, average_gradients, average_values, barrier,
+                                broadcast_modules, broadcast_value, gather, mean_count)
 from dmmgan.evaluate import evaluate
 from dmmgan.methods import build_model
 from dmmgan.model import Critic
 from dmmgan.multimodal import MultimodalPool
 from dmmgan.pose_prior import PosePrior
-from dmmgan.predict import Predictor
+from dmmgan.predict import Predictor, encode_history
 from dmmgan.protocols import Protocol
 from dmmgan.representation import Normalizer
 from dmmgan.windows import WindowSet, make_windows
@@ -57,9 +69,13 @@ class TrainState:
     step: int = 0
     elapsed: float = 0.0  # seconds of training so far, over all sessions
     best_score: float = math.inf
+    processes: int = 1  # a resumed run needs as many
+    device: str = "cpu"  # the device kind and precision it ran with, for the record
+    precision: str = "fp32"
 
     def to_dict(self) -> dict:
-        return {"step": self.step, "elapsed": self.elapsed, "best_score": self.best_score}
+        return {"step": self.step, "elapsed": self.elapsed, "best_score": self.best_score,
+                "processes": self.processes, "device": self.device, "precision": self.precision}
 
 
 @dataclass
@@ -76,8 +92,25 @@ class Trainer:
     sampler: torch.Generator
     state: TrainState
     train_windows: WindowSet
+    device: torch.device = torch.device("cpu")
+    precision: str = "fp32"
+    processes: Processes = field(default_factory=Processes)
 
-    def payload(self, *, with_training_state: bool) -> dict:
+    def autocast(self):
+        """The context of the forward passes and losses (:func:`dmmgan.devices.autocast`)."""
+        return autocast(self.device, self.precision)
+
+    def local_rng(self) -> dict[str, torch.Tensor]:
+        """This process's global random states: torch's CPU one, and CUDA's on a GPU."""
+        states = {"torch": torch.get_rng_state()}
+        if self.device.type == "cuda":
+            states["cuda"] = torch.cuda.get_rng_state(self.device)
+        return states
+
+    def payload(self, *, with_training_state: bool,
+                rng_states: list[dict[str, torch.Tensor]] | None = None) -> dict:
+        """The checkpoint's content; ``rng_states`` are every process's :meth:`local_rng`
+        (gathered by the caller, as only rank 0 writes), by default this one's."""
         content = {
             "kind": self.config.train.method,
             "config": self.config.to_dict(),
@@ -93,31 +126,40 @@ class Trainer:
                 content["critic"] = self.critic.state_dict()
             content["optimizers"] = {name: optimizer.state_dict()
                                      for name, optimizer in self.optimizers.items()}
-            content["rng"] = {"torch": torch.get_rng_state(), "sampler": self.sampler.get_state()}
+            ranks = rng_states or [self.local_rng()]
+            content["rng"] = {**ranks[0], "sampler": self.sampler.get_state()}
+            if len(ranks) > 1:
+                content["rng"]["ranks"] = ranks[1:]  # ranks 1, 2, ...
         return content
 
     def __post_init__(self) -> None:
         self.predictor = Predictor(model=self.model, normalizer=self.normalizer,
-                                   protocol=self.protocol, skeleton=self.archive.skeleton)
+                                   protocol=self.protocol, skeleton=self.archive.skeleton,
+                                   device=self.device)
+        if self.critic is not None:
+            self.critic.to(self.device)
         cfg = self.config.train
+        statistics = {name: torch.from_numpy(value) for name, value in self.normalizer.to_arrays().items()}
         # DMMGAN's pseudo ground truth and pose prior, derived from the data and the seed (not
         # saved: a resumed run rebuilds them identically).
         dmmgan = cfg.method == "dmmgan"
         self.pool = self.prior = None
         if dmmgan and cfg.multimodal_weight > 0:
             self.pool = MultimodalPool.build(
-                self.train_windows, self.predictor.encode, size=cfg.multimodal_pool,
-                threshold=cfg.multimodal_threshold, count=cfg.multimodal_futures, seed=cfg.seed)
+                self.train_windows, lambda motion, last: encode_history(motion, statistics, last),
+                size=cfg.multimodal_pool, threshold=cfg.multimodal_threshold,
+                count=cfg.multimodal_futures, seed=cfg.seed).to(self.device)
         if dmmgan and cfg.pose_prior_weight > 0:
-            self.prior = PosePrior.build(self.train_windows, size=cfg.pose_prior_poses)
+            self.prior = PosePrior.build(self.train_windows, size=cfg.pose_prior_poses).to(self.device)
 
 
-def _networks(config: RunConfig) -> tuple[torch.nn.Module, Critic | None,
-                                           dict[str, torch.optim.Optimizer]]:
-    """A resolved config's model, critic (DMMGAN only) and optimizers, freshly initialised."""
-    train, model = config.train, build_model(config.model)
+def _networks(config: RunConfig, device: torch.device) -> tuple[
+        torch.nn.Module, Critic | None, dict[str, torch.optim.Optimizer]]:
+    """A resolved config's model, critic (DMMGAN only) and optimizers, freshly initialised
+    (on the CPU's generator, so the same on any device), on ``device``."""
+    train, model = config.train, build_model(config.model).to(device)
     if train.method == "dmmgan":
-        critic = Critic(config.model)
+        critic = Critic(config.model).to(device)
         # Adam with beta1 = 0.5, as usual for WGAN-GP.
         return model, critic, {
             "generator": torch.optim.Adam(model.parameters(), lr=train.learning_rate, betas=(0.5, 0.99)),
@@ -130,24 +172,54 @@ def _networks(config: RunConfig) -> tuple[torch.nn.Module, Critic | None,
     return model, None, {"model": torch.optim.Adam(model.parameters(), lr=train.learning_rate)}
 
 
+def _seed_process(seed: int, processes: Processes) -> None:
+    """Give each process but rank 0 its own stream of torch's global generator (dropout), after
+    the weights were drawn from the run's seed; rank 0 goes on as one process would."""
+    if processes.rank > 0:
+        torch.manual_seed(seed + 1_000_003 * processes.rank)
+
+
 def build_trainer(config: RunConfig, protocol: Protocol, archive: MotionArchive,
-                  train_windows: WindowSet) -> Trainer:
+                  train_windows: WindowSet, *, device: str | torch.device = "cpu",
+                  precision: str = "fp32", processes: Processes = Processes()) -> Trainer:
+    """A fresh trainer. Every process builds the same one from the seed: the weights, the
+    normalisation and the run's ``sampler``."""
     config = config.resolved(protocol, archive.skeleton)
+    device = resolve_device(device)
+    processes.rows(config.train.batch_size)  # a batch that does not split is an error now
     torch.manual_seed(config.train.seed)
     sampler = torch.Generator().manual_seed(config.train.seed)
     subset = torch.randperm(len(train_windows), generator=sampler)[:NORMALIZER_WINDOWS].numpy()
     normalizer = Normalizer.fit(train_windows.gather(np.sort(subset)), protocol.observed_frames - 1)
-    model, critic, optimizers = _networks(config)
+    model, critic, optimizers = _networks(config, device)
+    _seed_process(config.train.seed, processes)
+    state = TrainState(processes=processes.world_size, device=device.type,
+                       precision=check_precision(precision))
     return Trainer(config=config, protocol=protocol, archive=archive, normalizer=normalizer,
                    model=model, critic=critic, optimizers=optimizers, sampler=sampler,
-                   state=TrainState(), train_windows=train_windows)
+                   state=state, train_windows=train_windows, device=device,
+                   precision=precision, processes=processes)
 
 
-def restore_trainer(path: Path, archive: MotionArchive) -> Trainer:
-    """Rebuild a :class:`Trainer` from ``last.pt`` with every state as it was saved."""
+def restore_trainer(path: Path, archive: MotionArchive, *, device: str | torch.device = "cpu",
+                    precision: str = "fp32", processes: Processes = Processes()) -> Trainer:
+    """Rebuild a :class:`Trainer` from ``last.pt`` with every state as it was saved. A run
+    resumes with as many processes as it was started with; on another device kind or
+    precision it continues, but not bit for bit as it would have."""
     content = load_checkpoint(path)
+    device = resolve_device(device)
     if "optimizers" not in content:
         raise CheckpointError(f"{str(path)!r} holds no training state to resume from")
+    saved_state = TrainState(**content["state"])
+    if saved_state.processes != processes.world_size:
+        raise CheckpointError(
+            f"{str(path)!r} is a run of {saved_state.processes} process(es), and this resume has "
+            f"{processes.world_size}; resume it with --nproc {saved_state.processes} (or torchrun "
+            f"--nproc_per_node {saved_state.processes}): each process's random state is saved")
+    if (saved_state.device, saved_state.precision) != (device.type, check_precision(precision)):
+        warnings.warn(f"{str(path)!r} ran on {saved_state.device} in {saved_state.precision} and "
+                      f"resumes on {device.type} in {precision}: it continues, but not exactly as "
+                      "it would have", RuntimeWarning, stacklevel=2)
     config = RunConfig.from_resolved(content["config"])
     protocol = Protocol.from_dict(content["protocol"])
     if content["skeleton"] != archive.skeleton.to_dict():
@@ -160,7 +232,7 @@ def restore_trainer(path: Path, archive: MotionArchive) -> Trainer:
         raise CheckpointError(f"{str(path)!r} was trained on {saved['source']!r}, and the training "
                               f"split of {archive.source!r} differs from it; resume with the "
                               "--data it started with")
-    model, critic, optimizers = _networks(config)
+    model, critic, optimizers = _networks(config, device)  # on the device before Adam's states load
     load_state(model, content["model"], what="model", path=path)
     if critic is not None:
         load_state(critic, content["critic"], what="critic", path=path)
@@ -173,24 +245,45 @@ def restore_trainer(path: Path, archive: MotionArchive) -> Trainer:
         config=config, protocol=protocol, archive=archive,
         normalizer=Normalizer.from_arrays({k: v.numpy() for k, v in content["normalizer"].items()}),
         model=model, critic=critic, optimizers=optimizers,
-        sampler=torch.Generator(), state=TrainState(**content["state"]),
-        train_windows=train_windows,
+        sampler=torch.Generator(), state=saved_state, train_windows=train_windows,
+        device=device, precision=precision, processes=processes,
     )
-    torch.set_rng_state(content["rng"]["torch"])
+    trainer.state.device, trainer.state.precision = device.type, precision
+    rng = content["rng"] if processes.rank == 0 else content["rng"]["ranks"][processes.rank - 1]
+    torch.set_rng_state(rng["torch"])
+    if "cuda" in rng and device.type == "cuda":
+        torch.cuda.set_rng_state(rng["cuda"], device)
     trainer.sampler.set_state(content["rng"]["sampler"])
     return trainer
+
+
+def batch_draw(trainer: Trainer, sample: Callable[[tuple[int, ...]], torch.Tensor],
+               *shape: int) -> torch.Tensor:
+    """``sample((B, *shape))`` for the whole global batch of ``B = train.batch_size`` rows,
+    from ``trainer.sampler`` (the same in every process), of which this process keeps its rows
+    ``(B / K, *shape)``, on its device. E.g. ``lambda size: torch.rand(size,
+    generator=trainer.sampler)``."""
+    rows = trainer.processes.rows(trainer.config.train.batch_size)
+    return sample((trainer.config.train.batch_size, *shape))[rows].to(trainer.device)
+
+
+def _uniform(trainer: Trainer, *shape: int) -> torch.Tensor:
+    """U(0, 1) draws ``(B / K, *shape)`` of :func:`batch_draw`."""
+    return batch_draw(trainer, lambda size: torch.rand(size, generator=trainer.sampler), *shape)
 
 
 def make_batch(trainer: Trainer, windows: WindowSet) -> dict[str, torch.Tensor]:
     """A random batch, normalised: ``observed_pose (B, T_obs, P)``, ``observed_hip (B, T_obs, 3)``,
     ``future_pose (B, T_pred, P)``, ``future_hip (B, T_pred, 3)``, ``future_joints
     (B, T_pred, J, 3)`` hip-relative in metres (root row zero), and the windows' indices
-    ``window (B,)``."""
+    ``window (B,)``. ``B`` is this process's share of ``train.batch_size`` (all of it in one
+    process)."""
     train, t_obs = trainer.config.train, trainer.protocol.observed_frames
-    indices = torch.randint(len(windows), (train.batch_size,), generator=trainer.sampler)
-    motion = torch.from_numpy(windows.gather(indices.numpy()))  # (B, T, J, 3)
+    indices = batch_draw(trainer, lambda size: torch.randint(len(windows), size,
+                                                             generator=trainer.sampler))
+    motion = torch.from_numpy(windows.gather(indices.cpu().numpy())).to(trainer.device)  # (B, T, J, 3)
     if train.augment_rotation:
-        angle = torch.rand(len(motion), generator=trainer.sampler) * 2 * math.pi
+        angle = _uniform(trainer) * 2 * math.pi
         cos, sin, zero, one = angle.cos(), angle.sin(), torch.zeros_like(angle), torch.ones_like(angle)
         rotation = torch.stack([cos, -sin, zero, sin, cos, zero, zero, zero, one], -1).view(-1, 3, 3)
         motion = torch.einsum("bij,btkj->btki", rotation, motion)
@@ -203,12 +296,14 @@ def make_batch(trainer: Trainer, windows: WindowSet) -> dict[str, torch.Tensor]:
 
 def _update(trainer: Trainer, name: str, terms: dict[str, torch.Tensor], weights: dict[str, float],
             fraction: float) -> dict[str, float]:
-    """Backpropagate ``sum(weights * terms)`` and step optimizer ``name`` at the learning rate
-    decayed linearly to 10% at ``fraction = 1`` of its budget. Returns the losses."""
+    """Backpropagate ``sum(weights * terms)``, average the gradients over the processes, and
+    step optimizer ``name`` at the learning rate decayed linearly to 10% at ``fraction = 1`` of
+    its budget. Returns this process's losses."""
     cfg, optimizer = trainer.config.train, trainer.optimizers[name]
     total = sum(weights[key] * value for key, value in terms.items())
     total.backward()
     parameters = [p for group in optimizer.param_groups for p in group["params"]]
+    average_gradients(parameters, trainer.processes)
     torch.nn.utils.clip_grad_norm_(parameters, cfg.gradient_clip)
     for group in optimizer.param_groups:
         group["lr"] = cfg.learning_rate * (1.0 - 0.9 * fraction)
@@ -224,76 +319,88 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
     real = torch.cat([batch["future_pose"], batch["future_hip"]], -1)  # (B, T_pred, P + 3)
     batch_size, num_samples = real.shape[0], trainer.config.model.num_samples
 
-    # The generator's pose samples, then hip trajectories for just the samples that the losses
-    # use (the best one, a few random ones for the critic, and the ground-truth pose): 2 + k
-    # instead of N + 1 roll-outs of the hip module.
-    pose = model.pose_module(batch["observed_pose"])  # (B, N, T, P)
-    metres = pose * stats["pose_std"] + stats["pose_mean"]  # (B, N, T, P)
-    true_joints = batch["future_joints"]  # (B, T, J, 3)
-    true_metres = true_joints[:, :, 1:].flatten(2)  # (B, T, P)
-    with torch.no_grad():
-        if cfg.pose_loss == "metric":
-            best = losses.metric_distance(metres, true_metres[:, None]).argmin(dim=1)  # (B,)
-        else:
-            best = losses.best_sample_index(metres.unflatten(-1, (-1, 3)), true_joints[:, :, 1:])
-    # Per-feature weights of the pose MSE terms: metres (rescaled) or z-scores (None).
-    variance = stats["pose_std"].pow(2)
-    weights = variance / variance.mean() if cfg.pose_loss == "metric" else None
-    rows = torch.arange(batch_size)
-    chosen = torch.randint(num_samples, (batch_size, cfg.critic_samples), generator=trainer.sampler)
-    predicted = torch.cat([pose[rows, best][:, None], pose[rows[:, None], chosen]], 1)  # (B, 1 + k, T, P)
-    if trainer.config.model.detach_pose_for_hip:
-        predicted = predicted.detach()
-    hip = model.predict_hip(batch["observed_hip"],
-                            torch.cat([predicted, batch["future_pose"][:, None]], 1))  # (B, 2 + k, T, 3)
-    fake = torch.cat([pose[rows[:, None], chosen], hip[:, 1:-1]], -1).flatten(0, 1)  # (B * k, T, P + 3)
-    observed_k = observed.repeat_interleave(cfg.critic_samples, 0)
-    real_k = real.repeat_interleave(cfg.critic_samples, 0)
+    with trainer.autocast():
+        # The generator's pose samples, then hip trajectories for just the samples that the
+        # losses use (the best one, a few random ones for the critic, and the ground-truth
+        # pose): 2 + k instead of N + 1 roll-outs of the hip module.
+        pose = model.pose_module(batch["observed_pose"]).float()  # (B, N, T, P)
+        metres = pose * stats["pose_std"] + stats["pose_mean"]  # (B, N, T, P)
+        true_joints = batch["future_joints"]  # (B, T, J, 3)
+        true_metres = true_joints[:, :, 1:].flatten(2)  # (B, T, P)
+        with torch.no_grad():
+            if cfg.pose_loss == "metric":
+                best = losses.metric_distance(metres, true_metres[:, None]).argmin(dim=1)  # (B,)
+            else:
+                best = losses.best_sample_index(metres.unflatten(-1, (-1, 3)), true_joints[:, :, 1:])
+        # Per-feature weights of the pose MSE terms: metres (rescaled) or z-scores (None).
+        variance = stats["pose_std"].pow(2)
+        weights = variance / variance.mean() if cfg.pose_loss == "metric" else None
+        rows = torch.arange(batch_size, device=pose.device)
+        chosen = batch_draw(trainer, lambda size: torch.randint(num_samples, size,
+                                                                generator=trainer.sampler),
+                            cfg.critic_samples)  # (B, k)
+        predicted = torch.cat([pose[rows, best][:, None], pose[rows[:, None], chosen]], 1)  # (B, 1 + k, T, P)
+        if trainer.config.model.detach_pose_for_hip:
+            predicted = predicted.detach()
+        hip = model.predict_hip(batch["observed_hip"],
+                                torch.cat([predicted, batch["future_pose"][:, None]], 1)).float()  # (B, 2 + k, T, 3)
+        fake = torch.cat([pose[rows[:, None], chosen], hip[:, 1:-1]], -1).flatten(0, 1)  # (B * k, T, P + 3)
+        observed_k = observed.repeat_interleave(cfg.critic_samples, 0)
+        real_k = real.repeat_interleave(cfg.critic_samples, 0)
 
-    # Critic step (WGAN-GP).
+        # Critic step (WGAN-GP).
+        critic_loss = losses.critic_loss(critic(observed_k, real_k).float(),
+                                         critic(observed_k, fake.detach()).float())
+        penalty = losses.gradient_penalty(lambda x: critic(observed_k, x).float(), real_k, fake,
+                                          alpha=_uniform(trainer, cfg.critic_samples).flatten())
     trainer.optimizers["critic"].zero_grad(set_to_none=True)
-    critic_loss = losses.critic_loss(critic(observed_k, real_k), critic(observed_k, fake.detach()))
-    penalty = losses.gradient_penalty(lambda x: critic(observed_k, x), real_k, fake,
-                                      generator=trainer.sampler)
     (critic_loss + cfg.gradient_penalty_weight * penalty).backward()
+    average_gradients(critic.parameters(), trainer.processes)
     trainer.optimizers["critic"].step()
 
     # Generator step.
     trainer.optimizers["generator"].zero_grad(set_to_none=True)
-    terms = {
-        "best": losses.best_of_n_loss(pose, batch["future_pose"], best, weights),
-        # The hip of the best sample, and the hip given the true future pose.
-        "hip": losses.best_of_n_loss(hip, batch["future_hip"], torch.zeros_like(best))
-        + losses.best_of_n_loss(hip, batch["future_hip"], torch.full_like(best, hip.shape[1] - 1)),
-        "teacher": losses.teacher_forcing_loss(
-            model.rollout_teacher_forced(batch["observed_pose"], batch["future_pose"], best,
-                                         ratio=cfg.teacher_forcing_ratio, generator=trainer.sampler),
-            batch["future_pose"], weights),
-        "bone": losses.bone_length_loss(
-            torch.cat([torch.zeros_like(metres[..., :3]), metres], -1).unflatten(-1, (-1, 3)),
-            true_joints, trainer.archive.skeleton.bones),
-        "adversarial": losses.generator_adversarial_loss(critic(observed_k, fake)),
-    }
-    factors = {"best": cfg.best_weight, "hip": cfg.hip_weight, "teacher": cfg.teacher_forcing_weight,
-               "bone": cfg.bone_weight, "adversarial": cfg.adversarial_weight}
-    if trainer.pool is not None:
-        last_pose = batch["observed_pose"][:, -1] * stats["pose_std"] + stats["pose_mean"]  # (B, P)
-        futures, valid = trainer.pool.neighbours(last_pose, batch["window"], trainer.sampler)
-        with torch.no_grad():
-            distance = losses.metric_distance(
-                metres[:, None], (futures * stats["pose_std"] + stats["pose_mean"])[:, :, None])
-        terms["multimodal"] = losses.multimodal_loss(pose, futures, valid, distance=distance,
-                                                     weights=weights)
-        factors["multimodal"] = cfg.multimodal_weight
-    if trainer.prior is not None:
-        every = max(metres.shape[2] // 4, 1)  # four evenly spaced frames, the last one included
-        terms["prior"] = trainer.prior.loss(metres[:, :, every - 1::every])
-        factors["prior"] = cfg.pose_prior_weight
-    if cfg.uses_similarity and trainer.state.step < cfg.similarity_fraction * cfg.steps:
-        terms["similarity"] = losses.similarity_loss(
-            metres.unflatten(-1, (-1, 3)), epsilon=similarity_thresholds(trainer),
-            variant=cfg.similarity_variant, exclude=best if cfg.similarity_excludes_best else None)
-        factors["similarity"] = cfg.similarity_weight
+    with trainer.autocast():
+        teacher_draws = _uniform(trainer, trainer.protocol.predicted_frames - 1)
+        terms = {
+            "best": losses.best_of_n_loss(pose, batch["future_pose"], best, weights),
+            # The hip of the best sample, and the hip given the true future pose.
+            "hip": losses.best_of_n_loss(hip, batch["future_hip"], torch.zeros_like(best))
+            + losses.best_of_n_loss(hip, batch["future_hip"], torch.full_like(best, hip.shape[1] - 1)),
+            "teacher": losses.teacher_forcing_loss(
+                model.rollout_teacher_forced(batch["observed_pose"], batch["future_pose"], best,
+                                             ratio=cfg.teacher_forcing_ratio,
+                                             draws=teacher_draws).float(),
+                batch["future_pose"], weights),
+            "bone": losses.bone_length_loss(
+                torch.cat([torch.zeros_like(metres[..., :3]), metres], -1).unflatten(-1, (-1, 3)),
+                true_joints, trainer.archive.skeleton.bones),
+            "adversarial": losses.generator_adversarial_loss(critic(observed_k, fake).float()),
+        }
+        factors = {"best": cfg.best_weight, "hip": cfg.hip_weight, "teacher": cfg.teacher_forcing_weight,
+                   "bone": cfg.bone_weight, "adversarial": cfg.adversarial_weight}
+        if trainer.pool is not None:
+            last_pose = batch["observed_pose"][:, -1] * stats["pose_std"] + stats["pose_mean"]  # (B, P)
+            futures, valid = trainer.pool.neighbours(
+                last_pose, batch["window"], scores=_uniform(trainer, len(trainer.pool.last_pose)))
+            with torch.no_grad():
+                distance = losses.metric_distance(
+                    metres[:, None], (futures * stats["pose_std"] + stats["pose_mean"])[:, :, None])
+            # The mean over the whole batch's valid futures, in every process.
+            count = mean_count(valid.sum(), trainer.processes) if trainer.processes.distributed else None
+            terms["multimodal"] = losses.multimodal_loss(pose, futures, valid, distance=distance,
+                                                         weights=weights, count=count)
+            factors["multimodal"] = cfg.multimodal_weight
+        if trainer.prior is not None:
+            every = max(metres.shape[2] // 4, 1)  # four evenly spaced frames, the last one included
+            terms["prior"] = trainer.prior.loss(metres[:, :, every - 1::every])
+            factors["prior"] = cfg.pose_prior_weight
+        if cfg.uses_similarity and trainer.state.step < cfg.similarity_fraction * cfg.steps:
+            terms["similarity"] = losses.similarity_loss(
+                metres.unflatten(-1, (-1, 3)), epsilon=similarity_thresholds(trainer),
+                variant=cfg.similarity_variant, exclude=best if cfg.similarity_excludes_best else None)
+            factors["similarity"] = cfg.similarity_weight
+        terms = {key: value.float() for key, value in terms.items()}
     values = _update(trainer, "generator", terms, factors, trainer.state.step / cfg.steps)
     return {**values, "critic": critic_loss.item(), "penalty": penalty.item()}
 
@@ -317,41 +424,45 @@ def vae_steps(trainer: Trainer) -> int:
 def dlow_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, float]:
     """Stage 1: one CVAE update; stage 2: one sampler update, the CVAE frozen. Returns the losses."""
     model, cfg, step = trainer.model, trainer.config.model, trainer.state.step
-    observed = model.frames(batch["observed_pose"], batch["observed_hip"])  # (B, T_obs, F)
-    future = model.frames(batch["future_pose"], batch["future_hip"])  # (B, T_pred, F)
     boundary = vae_steps(trainer)
     stage_1 = step < boundary
     model.vae.requires_grad_(stage_1)
     optimizer = "vae" if stage_1 else "sampler"
     trainer.optimizers[optimizer].zero_grad(set_to_none=True)
-    history = model.vae.encode_history(observed)  # h_x: (B, H)
-    noise = torch.randn(len(history), cfg.latent_dim, generator=trainer.sampler)
-    if stage_1:
-        mean, log_variance = model.vae.encode_posterior(history, future)  # (B, Z)
-        z = mean + (0.5 * log_variance).exp() * noise
-        reconstruction = model.vae.decode(history, z, observed[:, -1])  # (B, T_pred, F)
-        terms = {"reconstruction": losses.sequence_sse(reconstruction, future).mean(),
-                 "kl": losses.gaussian_kl(mean, log_variance).mean()}
-        return _update(trainer, optimizer, terms, {"reconstruction": 1.0, "kl": cfg.kl_weight},
-                       step / boundary)
-    codes, mean, log_variance = model.latent_codes(history, noise)  # (B, K, Z)
-    samples = model.decode_samples(history, codes, observed[:, -1])  # (B, K, T_pred, F)
-    # The energy's scale is per feature: the distance of two sequences over sqrt(T_pred F).
-    scale = cfg.diversity_scale * math.sqrt(future[0].numel())
-    terms = {"reconstruction": losses.sequence_sse(samples, future).min(dim=1).values.mean(),
-             "diversity": losses.diversity_energy(samples, scale=scale),
-             "kl": losses.gaussian_kl(mean, log_variance).mean()}
-    weights = {"reconstruction": 1.0, "diversity": cfg.diversity_weight, "kl": cfg.sampler_kl_weight}
-    return _update(trainer, optimizer, terms, weights,
-                   (step - boundary) / max(trainer.config.train.steps - boundary, 1))
+    with trainer.autocast():
+        observed = model.frames(batch["observed_pose"], batch["observed_hip"])  # (B, T_obs, F)
+        future = model.frames(batch["future_pose"], batch["future_hip"])  # (B, T_pred, F)
+        history = model.vae.encode_history(observed)  # h_x: (B, H)
+        noise = batch_draw(trainer, lambda size: torch.randn(size, generator=trainer.sampler),
+                           cfg.latent_dim)  # (B, Z)
+        if stage_1:
+            mean, log_variance = model.vae.encode_posterior(history, future)  # (B, Z)
+            z = mean + (0.5 * log_variance).exp() * noise
+            reconstruction = model.vae.decode(history, z, observed[:, -1]).float()  # (B, T_pred, F)
+            terms = {"reconstruction": losses.sequence_sse(reconstruction, future).mean(),
+                     "kl": losses.gaussian_kl(mean.float(), log_variance.float()).mean()}
+            weights, fraction = {"reconstruction": 1.0, "kl": cfg.kl_weight}, step / boundary
+        else:
+            codes, mean, log_variance = model.latent_codes(history, noise)  # (B, K, Z)
+            samples = model.decode_samples(history, codes, observed[:, -1]).float()  # (B, K, T_pred, F)
+            # The energy's scale is per feature: the distance of two sequences over sqrt(T_pred F).
+            scale = cfg.diversity_scale * math.sqrt(future[0].numel())
+            terms = {"reconstruction": losses.sequence_sse(samples, future).min(dim=1).values.mean(),
+                     "diversity": losses.diversity_energy(samples, scale=scale),
+                     "kl": losses.gaussian_kl(mean.float(), log_variance.float()).mean()}
+            weights = {"reconstruction": 1.0, "diversity": cfg.diversity_weight,
+                       "kl": cfg.sampler_kl_weight}
+            fraction = (step - boundary) / max(trainer.config.train.steps - boundary, 1)
+    return _update(trainer, optimizer, terms, weights, fraction)
 
 
 def stpotr_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, float]:
     """One update of the STPOTR-style predictor on the MSE of its one future. Returns the losses."""
     trainer.optimizers["model"].zero_grad(set_to_none=True)
-    pose, hip = trainer.model(batch["observed_pose"], batch["observed_hip"])  # (B, 1, T, P), (B, 1, T, 3)
-    terms = {"pose": F.mse_loss(pose[:, 0], batch["future_pose"]),
-             "hip": F.mse_loss(hip[:, 0], batch["future_hip"])}
+    with trainer.autocast():
+        pose, hip = trainer.model(batch["observed_pose"], batch["observed_hip"])  # (B, 1, T, P), (B, 1, T, 3)
+        terms = {"pose": F.mse_loss(pose[:, 0].float(), batch["future_pose"]),
+                 "hip": F.mse_loss(hip[:, 0].float(), batch["future_hip"])}
     return _update(trainer, "model", terms, {"pose": 1.0, "hip": trainer.config.model.hip_weight},
                    trainer.state.step / trainer.config.train.steps)
 
@@ -383,7 +494,8 @@ RUN_ARTEFACTS = ("last.pt", "best.pt", "metrics.jsonl", "config.toml")
 
 def train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protocol,
           out: str | Path, resume: bool = False, steps: int | None = None,
-          minutes: float | None = None, progress: bool = True, overwrite: bool = False) -> Path:
+          minutes: float | None = None, progress: bool = True, overwrite: bool = False,
+          device: str | torch.device = "cpu", precision: str = "fp32") -> Path:
     """Train (or resume) a run in folder ``out``; returns the path of ``best.pt``.
 
     ``steps`` and ``minutes``, when given, replace the config's budget. With ``resume``, the
@@ -391,14 +503,38 @@ def train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoco
     budget may change. A new run refuses a folder with an earlier run's files unless
     ``overwrite``, which deletes them first. Training stops with a :class:`FloatingPointError`
     at the first non-finite loss, before anything of that step is saved.
+
+    ``device`` (``cpu``, ``cuda``, ``auto``) and ``precision`` (``fp32``, ``bf16``) are
+    :mod:`dmmgan.devices`'. Started by torchrun (its environment variables set), this is one of
+    K processes of a distributed run (:mod:`dmmgan.distributed`): on CUDA each takes GPU
+    ``LOCAL_RANK``, and only rank 0 writes to ``out``.
     """
-    out = Path(out)
+    processes = Processes.from_environment()
+    device = resolve_device(device)
+    if processes.distributed and device.type == "cuda":
+        device = torch.device("cuda", processes.local_rank)
+    joined = processes.start(device)
+    try:
+        return _train(config, archive=archive, protocol=protocol, out=Path(out), resume=resume,
+                      steps=steps, minutes=minutes, progress=progress and processes.is_main,
+                      overwrite=overwrite, device=device, precision=check_precision(precision),
+                      processes=processes)
+    finally:
+        if joined:
+            processes.stop()
+
+
+def _train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protocol, out: Path,
+           resume: bool, steps: int | None, minutes: float | None, progress: bool,
+           overwrite: bool, device: torch.device, precision: str, processes: Processes) -> Path:
     last, best = out / "last.pt", out / "best.pt"
+    main = processes.is_main
     earlier = [name for name in RUN_ARTEFACTS if (out / name).exists()]
     if resume:
         if not last.is_file():
             raise FileNotFoundError(f"nothing to resume: {str(last)!r} does not exist")
-        trainer = restore_trainer(last, archive)
+        trainer = restore_trainer(last, archive, device=device, precision=precision,
+                                  processes=processes)
         config, protocol = trainer.config, trainer.protocol
     elif earlier and not overwrite:
         raise FileExistsError(f"{str(out)!r} already holds a run ({', '.join(earlier)}); pass "
@@ -408,11 +544,15 @@ def train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoco
         raise ValueError("a new run needs a config")
     else:
         trainer = build_trainer(config, protocol, archive,
-                                make_windows(archive, protocol, "train", config.split))
-    _check_writable(out)
-    if overwrite and not resume:
-        for name in earlier:
-            (out / name).unlink()
+                                make_windows(archive, protocol, "train", config.split),
+                                device=device, precision=precision, processes=processes)
+    broadcast_modules([trainer.model, trainer.critic], processes)
+    barrier(processes)  # every process has read the folder before rank 0 changes it
+    if main:
+        _check_writable(out)
+        if overwrite and not resume:
+            for name in earlier:
+                (out / name).unlink()
     train_windows = trainer.train_windows
     val_windows = make_windows(archive, protocol, "val", trainer.config.split)
     cfg = trainer.config.train
@@ -421,22 +561,26 @@ def train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoco
     cfg.__post_init__()
     if cfg.num_threads:
         torch.set_num_threads(cfg.num_threads)
-    (out / "config.toml").write_text(trainer.config.to_toml())
     log_path = out / "metrics.jsonl"
-    _truncate_log(log_path, trainer.state.step)
+    if main:
+        (out / "config.toml").write_text(trainer.config.to_toml())
+        _truncate_log(log_path, trainer.state.step)
 
     trainer.model.train()
     if trainer.critic is not None:
         trainer.critic.train()
     step_fn = STEPS[cfg.method]
     started = time.monotonic() - trainer.state.elapsed
-    with open(log_path, "a") as log, tqdm(total=cfg.steps, initial=trainer.state.step,
-                                           desc=f"train {cfg.variant if cfg.method == 'dmmgan' else cfg.method}",
-                                           disable=not progress) as bar:
+    with (open(log_path, "a") if main else open(os.devnull, "w")) as log, tqdm(
+            total=cfg.steps, initial=trainer.state.step,
+            desc=f"train {cfg.variant if cfg.method == 'dmmgan' else cfg.method}",
+            disable=not progress) as bar:
         while trainer.state.step < cfg.steps:
             if cfg.minutes and trainer.state.elapsed >= 60 * cfg.minutes:
                 break
             values = step_fn(trainer, make_batch(trainer, train_windows))
+            # The whole batch's losses in every process, so all stop together on a bad one.
+            values = average_values(values, processes, device)
             if not all(math.isfinite(value) for value in values.values()):
                 raise FloatingPointError(
                     f"training diverged at step {trainer.state.step + 1}: the losses "
@@ -444,7 +588,8 @@ def train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoco
                     f"finite. Nothing of this step was saved; {str(last)!r} holds the last good "
                     "state. Lower train.learning_rate or gradient_clip, then start again")
             trainer.state.step += 1
-            trainer.state.elapsed = time.monotonic() - started
+            # Rank 0's clock in every process, so all agree on when the minutes run out.
+            trainer.state.elapsed = broadcast_value(time.monotonic() - started, processes, device)
             step = trainer.state.step
             if step % cfg.log_every == 0 or step == 1:
                 log.write(json.dumps({"step": step, "elapsed": round(trainer.state.elapsed, 2),
@@ -452,7 +597,7 @@ def train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoco
                 log.flush()
                 bar.set_postfix({k: f"{v:.3f}" for k, v in list(values.items())[1:4]})
             finished = step >= cfg.steps or (cfg.minutes and trainer.state.elapsed >= 60 * cfg.minutes)
-            if (step % cfg.validate_every == 0 or finished) and step > first_scored_step(trainer):
+            if main and (step % cfg.validate_every == 0 or finished) and step > first_scored_step(trainer):
                 metrics = validate(trainer, val_windows)
                 score = validation_score(metrics)
                 log.write(json.dumps({"step": step, "elapsed": round(trainer.state.elapsed, 2),
@@ -463,10 +608,14 @@ def train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoco
                     trainer.state.best_score = score
                     save_checkpoint(best, trainer.payload(with_training_state=False))
             if step % cfg.checkpoint_every == 0 or finished:
-                save_checkpoint(last, trainer.payload(with_training_state=True))
+                rng_states = gather(trainer.local_rng(), processes)
+                if main:
+                    save_checkpoint(last, trainer.payload(with_training_state=True,
+                                                          rng_states=rng_states))
             bar.update(1)
-    if not best.exists():
+    if main and not best.exists():
         save_checkpoint(best, trainer.payload(with_training_state=False))
+    barrier(processes)  # best.pt exists when any process returns
     return best
 
 
