@@ -511,7 +511,11 @@ def train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoco
     """
     processes = Processes.from_environment()
     device = resolve_device(device)
-    if processes.distributed and device.type == "cuda":
+    if processes.distributed and device.type == "cuda":  # one GPU per process
+        if processes.local_rank >= torch.cuda.device_count():
+            raise ValueError(f"process {processes.local_rank} of this machine needs GPU "
+                             f"{processes.local_rank}, but {torch.cuda.device_count()} are "
+                             "visible; start at most as many processes as GPUs")
         device = torch.device("cuda", processes.local_rank)
     joined = processes.start(device)
     try:
