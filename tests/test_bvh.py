@@ -13,8 +13,9 @@ import pytest
 from dmmgan.cli import main
 from dmmgan.data import DataError, UpAxisWarning, load_archive, validate_joints
 from dmmgan.protocols import PROTOCOLS
-from dmmgan.readers.bvh import (UNITS, UP_AXES, UnitGuessWarning, forward_kinematics, guess_scale,
-                                parse_bvh, read_bvh, up_rotation)
+from dmmgan.readers.bvh import (UNITS, UP_AXES, ReferenceFrameWarning, UnitGuessWarning,
+                                forward_kinematics, guess_scale, parse_bvh, read_bvh,
+                                reference_first_frame, up_rotation)
 from dmmgan.readers.joint_maps import load_joint_map, point_along_chain
 from dmmgan.skeleton import H36M_17
 from dmmgan.windows import SplitConfig, make_windows
@@ -396,6 +397,35 @@ def test_unit_conventions_and_the_height_guess(tmp_path) -> None:
 # --- the archive, the command line, resampling ----------------------------------------------------
 
 
+def test_a_reference_pose_in_frame_0_is_dropped_with_a_warning(tmp_path) -> None:
+    # The CMU conversions start with a reference pose: here the left arm is swung 80 degrees
+    # in frame 0 only (the wrist 0.68 m from where the walk has it), then the body walks.
+    root = _walk(40)
+    arm = np.zeros((40, 3))
+    arm[0, 0] = 80.0
+    path = write_bvh(tmp_path / "07_01.bvh", CMU_BODY, root, unit=CMU_METRES,
+                     rotations={"LeftArm": arm})
+    with pytest.warns(ReferenceFrameWarning, match=r"frame 0 dropped: a reference pose, 0\.68 m"):
+        motion = read_bvh(path, units="cmu")
+    assert motion.joints.shape == (39, 17, 3)
+    np.testing.assert_allclose(motion.joints, _expected_rest(root[1:]), atol=1e-5)
+    assert any(note.startswith("frame 0 dropped: a reference pose") for note in motion.notes)
+    # The same swing is motion when the arm keeps swinging as fast: every frame is kept.
+    arm[::2, 0] = 80.0
+    path = write_bvh(tmp_path / "swing.bvh", CMU_BODY, root, unit=CMU_METRES,
+                     rotations={"LeftArm": arm})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ReferenceFrameWarning)
+        assert read_bvh(path, units="cmu").joints.shape == (40, 17, 3)
+    # A first step of 5 cm, as walking at 120 Hz is (or a still body), is not a reference pose.
+    still = np.zeros((10, 17, 3))
+    assert reference_first_frame(still) is None and reference_first_frame(still[:2]) is None
+    still[0, 5, 0] += 0.05
+    assert reference_first_frame(still) is None
+    still[0, 5, 0] += 0.10
+    assert reference_first_frame(still) == pytest.approx((0.15, 0.0))
+
+
 def test_load_archive_reads_a_bvh_at_its_rate_and_windows_resample_it(tmp_path) -> None:
     fps, seconds = 120.0, 6
     root = _walk(int(fps * seconds), fps=fps)
@@ -455,7 +485,8 @@ def test_data_convert_and_info_end_to_end(tmp_path, capsys) -> None:
     assert len(load_archive(out, fps=25).sequences["my walk 1/my walk 1"]) == 125
     main(["data", "info", str(path), "--units", "cmu"])
     printed = capsys.readouterr().out
-    assert "frames:    600 at 120 Hz" in printed and "read:      units: cmu" in printed
+    assert "frames:    600 at 120 Hz (5.0 s) in 1 sequences" in printed
+    assert "read:      units: cmu" in printed
     assert "windows:   none: the subjects my walk 1 are in neither" in printed
     main(["data", "info", str(path), "--units", "cmu", "--subject", "S9"])
     assert "windows:   dmmgan (10 FPS, 5->20, N=10): train 0; val 0; test 5" in capsys.readouterr().out

@@ -49,8 +49,10 @@ def _data_info(args: argparse.Namespace) -> None:
     for note in archive.notes:
         print(f"read:      {note}")
     print(f"skeleton:  {archive.skeleton.name} ({archive.skeleton.num_joints} joints)")
-    print(f"frames:    {archive.num_frames:,} at {archive.fps:g} Hz "
-          f"({archive.num_frames / archive.fps / 60:.1f} minutes) in {len(archive.sequences)} sequences")
+    seconds = archive.num_frames / archive.fps
+    length = f"{seconds:.1f} s" if seconds < 60 else f"{seconds / 60:.1f} minutes"
+    print(f"frames:    {archive.num_frames:,} at {archive.fps:g} Hz ({length}) "
+          f"in {len(archive.sequences)} sequences")
     print(f"subjects:  {', '.join(archive.subjects)}")
     print(f"actions:   {', '.join(archive.actions)}")
     config = SplitConfig()
@@ -452,7 +454,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     predict = commands.add_parser(
         "predict", help="predict the futures of every window of a recording (or at one time)")
-    predict.add_argument("input", help="a motion archive: an .npz, or 'synthetic'")
+    predict.add_argument("input", help="motion in a supported format (.npz, .bvh, .csv, .json, "
+                         "or a folder of .bvh files), or 'synthetic'")
     predict.add_argument("--checkpoint", required=True, help="a trained model's checkpoint")
     predict.add_argument("--out", required=True, help="the .npz to write (atomically)")
     when = predict.add_mutually_exclusive_group()

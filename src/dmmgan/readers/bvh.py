@@ -68,6 +68,17 @@ class UnitGuessWarning(UserWarning):
     """A BVH file's length unit was guessed from the body's height."""
 
 
+class ReferenceFrameWarning(UserWarning):
+    """A BVH file's first frame was a reference pose (a jump to the motion), and was dropped."""
+
+
+# A first frame whose pose (from the root) is over this many metres from the second's, and over
+# _REFERENCE_RATIO times the motion's largest later steps, is a reference pose, not motion: the
+# CMU conversions start with one (legs straight, arms out), 0.6 m from the walk that follows.
+_REFERENCE_JUMP = 0.1
+_REFERENCE_RATIO = 5.0
+
+
 @dataclass(frozen=True)
 class BvhFile:
     """A parsed BVH file. Joints (end sites included) come parents first: ``parents[j]`` is
@@ -368,12 +379,33 @@ def read_bvh(path: str | Path, *, skeleton: Skeleton = H36M_17,
         warnings.warn(f"{source}: the length unit was guessed as {units} ({scale:.6g} m per unit), "
                       f"which makes the person {height:.2f} m tall; give units= or scale= "
                       "(--units, --scale) to say so", UnitGuessWarning, stacklevel=2)
+    joints = joints * scale
     stem = Path(path).stem
     turned = "" if up == "z" else ", turned to z up"
-    notes = (f"up axis: {up} ({'found from the body' if detected else 'given'}){turned}",
-             unit_note, *mapped.describe(f"{chosen.name} ({how})"))
-    return BvhMotion(key=f"{subject or stem}/{stem}", joints=(joints * scale).astype(np.float32),
-                     fps=bvh.fps, notes=notes)
+    notes = [f"up axis: {up} ({'found from the body' if detected else 'given'}){turned}",
+             unit_note, *mapped.describe(f"{chosen.name} ({how})")]
+    jump = reference_first_frame(joints)
+    if jump is not None:
+        joints = joints[1:]
+        dropped = (f"frame 0 dropped: a reference pose, {jump[0]:.2f} m from frame 1 "
+                   f"(the motion's steps are at most {jump[1]:.2f} m)")
+        notes.append(dropped)
+        warnings.warn(f"{source}: {dropped}", ReferenceFrameWarning, stacklevel=2)
+    return BvhMotion(key=f"{subject or stem}/{stem}", joints=joints.astype(np.float32),
+                     fps=bvh.fps, notes=tuple(notes))
+
+
+def reference_first_frame(joints: np.ndarray) -> tuple[float, float] | None:
+    """``(jump, step)`` when the first frame of ``joints (T, J, 3)`` (metres, joint 0 the root)
+    is a reference pose rather than motion, else None: ``jump``, the largest distance of a
+    joint (from the root) between frames 0 and 1, is over 0.1 m and over 5 times ``step``, the
+    99th percentile of the later frames' largest steps. Needs 3 frames or more."""
+    if len(joints) < 3:
+        return None
+    pose = joints - joints[:, :1]
+    steps = np.linalg.norm(np.diff(pose, axis=0), axis=-1).max(axis=-1)  # (T - 1,)
+    jump, step = float(steps[0]), float(np.percentile(steps[1:], 99))
+    return (jump, step) if jump > _REFERENCE_JUMP and jump > _REFERENCE_RATIO * step else None
 
 
 def bvh_files(path: str | Path) -> list[Path]:
