@@ -1,17 +1,30 @@
 """How fast is one prediction? Prints a JSON report of CPU latencies and throughputs.
 
-    python benchmarks/latency.py [--checkpoint runs/demo/best.pt] [--repeats 200]
+    python benchmarks/latency.py [--checkpoint runs/demo/best.pt] [--baseline ../main/src]
+                                 [--repeats 200] [--rounds 5] [--no-busy]
 
-Measured, for each thread count of ``--threads``:
+Every figure is measured in a worker process started for the code under test (this checkout's
+``src``), and, with ``--baseline``, in a second worker for other code (another checkout's
+``src``, e.g. the ``main`` branch). The workers take turns, ``--rounds`` times for each figure,
+so both see the same load on a shared machine; a figure is the median over all its calls,
+and ``ratio`` is baseline / current (above 1: the current code is faster). The workers run
+without ``OMP_NUM_THREADS``, so "default" means torch's own thread count.
 
-- ``predictor``: one ``Predictor.__call__`` (batch 1: N futures of pose and hip, T_pred frames
-  ahead, input checks included), median and p99 in milliseconds;
-- ``streaming_push``: one ``StreamingPredictor.push`` of a frame that completes a model frame
-  and so triggers a prediction;
-- ``torchscript`` and ``onnxruntime``: one forward of the exported generator at batch 1 (ONNX
-  only where onnxruntime is installed);
-- ``throughput``: predictions (histories) per second through ``Predictor.__call__`` at
-  batches of 64 and 256.
+Measured (batch 1 unless stated):
+
+- ``predictor``: one ``Predictor.__call__`` (N futures of pose and hip, T_pred frames ahead,
+  input checks included), at the default settings and at 1 thread
+  (``torch.set_num_threads(1)``);
+- ``streaming_push``: one ``StreamingPredictor.push`` of a frame that completes a model
+  frame and so triggers a prediction (1 thread);
+- ``torchscript`` and ``onnxruntime``: one forward of the exported generator (1 thread; ONNX
+  only where onnxruntime is installed, with ``dmmgan.export.onnx_session`` where the code has
+  it);
+- ``busy``: ``predictor`` at the default settings and at 1 thread while another process
+  keeps one core busy (a Python busy loop), unless ``--no-busy``;
+- ``throughput``: histories per second through ``Predictor.predict_numpy`` (the path of
+  ``dmmgan evaluate``) at batches of 64 (its default ``--batch-size``), 256 and 1024, at torch's
+  default thread count.
 
 Each latency is set beside the frame budget of the model's rate (100 ms at 10 FPS) as
 ``budget_ratio = median / budget``. Without ``--checkpoint`` an untrained model of the default
@@ -25,6 +38,7 @@ import json
 import os
 import platform
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -32,23 +46,124 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-import torch
 
-from dmmgan.config import RunConfig
-from dmmgan.export import export
-from dmmgan.model import DMMGAN
-from dmmgan.predict import Predictor
-from dmmgan.protocols import get_protocol
-from dmmgan.representation import Normalizer
-from dmmgan.skeleton import H36M_17
-from dmmgan.streaming import StreamingPredictor
-from dmmgan.synthetic import generate_synthetic_archive
-
+SOURCE = Path(__file__).resolve().parent.parent / "src"
 WARMUP = 5
+LATENCIES = ("predictor_default", "predictor_1_thread", "streaming_push", "torchscript",
+             "onnxruntime")
+BATCHES = (64, 256, 1024)
 
 
-def untrained_predictor(protocol_name: str) -> Predictor:
+# --- the worker: one process, one version of the code -------------------------------------
+
+class Worker:
+    """What one worker times. Its calls use only what every version of dmmgan has."""
+
+    def __init__(self, checkpoint: str | None, protocol_name: str) -> None:
+        import torch
+
+        from dmmgan.export import export
+        from dmmgan.predict import Predictor
+        from dmmgan.synthetic import generate_synthetic_archive
+
+        self.torch = torch
+        self.default_threads = torch.get_num_threads()
+        self.predictor = (Predictor.from_checkpoint(checkpoint) if checkpoint
+                          else untrained_predictor(protocol_name))
+        protocol = self.predictor.protocol
+        # A realistic motion at the model's rate (the values do not change the timings).
+        source = generate_synthetic_archive(subjects=("S9",), sequences_per_subject=1, frames=3000)
+        self.motion = next(iter(source.values()))[::protocol.frame_step]
+        self.history = self.motion[:protocol.observed_frames]
+        starts = np.arange(max(BATCHES)) % (len(self.motion) - protocol.observed_frames)
+        self.batch = np.stack([self.motion[start:start + protocol.observed_frames] for start in starts])
+        with tempfile.TemporaryDirectory(prefix="dmmgan-latency-") as folder:
+            self.scripted = torch.jit.load(str(export(self.predictor, Path(folder) / "model.pt",
+                                                      "torchscript")))
+            self.onnx = None
+            try:
+                import onnxruntime  # noqa: F401
+            except ImportError:
+                pass
+            else:
+                self.onnx = self._onnx_session(export(self.predictor, Path(folder) / "model.onnx", "onnx"))
+        self.history_tensor = torch.from_numpy(np.ascontiguousarray(self.history[None]))
+        self.stream = streaming_call(self.predictor, self.motion)
+
+    @staticmethod
+    def _onnx_session(path: Path):
+        import onnxruntime
+
+        from dmmgan import export as exporting
+
+        if hasattr(exporting, "onnx_session"):
+            return exporting.onnx_session(path, num_threads=1)
+        options = onnxruntime.SessionOptions()  # what the code without onnx_session timed
+        options.intra_op_num_threads, options.inter_op_num_threads = 1, 1
+        return onnxruntime.InferenceSession(path.read_bytes(), options,
+                                            providers=["CPUExecutionProvider"])
+
+    def describe(self) -> dict:
+        import torch
+
+        protocol = self.predictor.protocol
+        try:
+            import onnxruntime
+            onnx_version = onnxruntime.__version__
+        except ImportError:
+            onnx_version = None
+        return {"protocol": protocol.name, "fps": protocol.fps,
+                "observed_frames": protocol.observed_frames,
+                "predicted_frames": protocol.predicted_frames,
+                "horizon_seconds": protocol.predicted_frames / protocol.fps,
+                "num_samples": self.predictor.num_samples,
+                "parameters": sum(p.numel() for p in self.predictor.model.parameters()),
+                "torch": torch.__version__, "onnxruntime": onnx_version,
+                "default_threads": self.default_threads}
+
+    def call(self, name: str) -> Callable[[], object] | None:
+        """The call that ``name`` times, with torch's thread count set for it."""
+        threads = self.default_threads if name in ("predictor_default",) or name.startswith("batch_") else 1
+        self.torch.set_num_threads(threads)
+        if name in ("predictor_default", "predictor_1_thread"):
+            return lambda: self.predictor(self.history)
+        if name == "streaming_push":
+            return self.stream
+        if name == "torchscript":
+            def scripted() -> object:
+                with self.torch.inference_mode():
+                    return self.scripted(self.history_tensor)
+            return scripted
+        if name == "onnxruntime":
+            if self.onnx is None:
+                return None
+            feed = {"history": self.history[None].astype(np.float32)}
+            return lambda: self.onnx.run(None, feed)
+        if name.startswith("batch_"):
+            size = int(name.removeprefix("batch_"))
+            return lambda: self.predictor.predict_numpy(self.batch[:size])
+        raise ValueError(f"unknown measurement {name!r}")
+
+    def serve(self) -> None:
+        """Answer one JSON line per request on stdin: ``{"name", "repeats"}`` -> the seconds
+        of each timed call (``null`` when the measurement is not available)."""
+        print(json.dumps(self.describe()), flush=True)
+        for line in sys.stdin:
+            request = json.loads(line)
+            call = self.call(request["name"])
+            times = None if call is None else timed(call, request["repeats"])
+            print(json.dumps(times), flush=True)
+
+
+def untrained_predictor(protocol_name: str):
     """A predictor of the default sizes with random weights and identity normalisation."""
+    from dmmgan.config import RunConfig
+    from dmmgan.model import DMMGAN
+    from dmmgan.predict import Predictor
+    from dmmgan.protocols import get_protocol
+    from dmmgan.representation import Normalizer
+    from dmmgan.skeleton import H36M_17
+
     protocol, skeleton = get_protocol(protocol_name), H36M_17
     model = DMMGAN(RunConfig().resolved(protocol, skeleton).model).eval()
     pose_dim = (skeleton.num_joints - 1) * 3
@@ -70,14 +185,10 @@ def timed(call: Callable[[], object], repeats: int) -> list[float]:
     return times
 
 
-def summary(times: list[float], budget_ms: float) -> dict[str, float]:
-    median = 1000 * statistics.median(times)
-    return {"median_ms": round(median, 3), "p99_ms": round(1000 * float(np.percentile(times, 99)), 3),
-            "budget_ratio": round(median / budget_ms, 4)}
-
-
-def streaming_call(predictor: Predictor, motion: np.ndarray) -> Callable[[], object]:
+def streaming_call(predictor, motion: np.ndarray) -> Callable[[], object]:
     """A push that triggers a prediction each call: frames one model period apart."""
+    from dmmgan.streaming import StreamingPredictor
+
     stream = StreamingPredictor(predictor)
     period = 1.0 / predictor.protocol.fps
     state = {"index": 0}
@@ -95,82 +206,143 @@ def streaming_call(predictor: Predictor, motion: np.ndarray) -> Callable[[], obj
     return push
 
 
+# --- the parent: starts the workers, takes turns, summarises -----------------------------
+
+class WorkerProcess:
+    def __init__(self, source: Path, args: argparse.Namespace) -> None:
+        env = {name: value for name, value in os.environ.items()
+               if name not in ("OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+        env["PYTHONPATH"] = str(source)
+        command = [sys.executable, __file__, "--worker", "--protocol", args.protocol]
+        if args.checkpoint:
+            command += ["--checkpoint", args.checkpoint]
+        self.source = str(source)
+        self.process = subprocess.Popen(command, env=env, stdin=subprocess.PIPE,
+                                        stdout=subprocess.PIPE, text=True)
+        self.description = self._reply()
+
+    def _reply(self):
+        line = self.process.stdout.readline()
+        if not line:
+            raise RuntimeError(f"the worker for {self.source} stopped (see its error above)")
+        return json.loads(line)
+
+    def measure(self, name: str, repeats: int) -> list[float] | None:
+        self.process.stdin.write(json.dumps({"name": name, "repeats": repeats}) + "\n")
+        self.process.stdin.flush()
+        return self._reply()
+
+    def close(self) -> None:
+        self.process.stdin.close()
+        self.process.wait(timeout=60)
+
+
+class BusyCore:
+    """Another process that keeps one core busy while it is open."""
+
+    def __enter__(self) -> "BusyCore":
+        self.process = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+        time.sleep(0.5)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.process.terminate()
+        self.process.wait(timeout=10)
+
+
+def latency_summary(times: list[float], budget_ms: float) -> dict[str, float]:
+    median = 1000 * statistics.median(times)
+    return {"median_ms": round(median, 3), "p99_ms": round(1000 * float(np.percentile(times, 99)), 3),
+            "budget_ratio": round(median / budget_ms, 4), "calls": len(times)}
+
+
+def compare(workers: dict[str, WorkerProcess], names: list[str], repeats: int, rounds: int,
+            summarise: Callable[[str, list[float]], dict]) -> dict[str, dict]:
+    """``{name: {worker: summary, "ratio": baseline / current}}``, the workers taking turns."""
+    report: dict[str, dict] = {}
+    for name in names:
+        times: dict[str, list[float] | None] = {label: [] for label in workers}
+        for _ in range(rounds):
+            for label, worker in workers.items():
+                chunk = worker.measure(name, max(1, repeats // rounds))
+                times[label] = None if chunk is None or times[label] is None else times[label] + chunk
+        entry = {label: summarise(name, value) if value else None for label, value in times.items()}
+        if entry.get("baseline") and entry.get("current"):
+            key = "median_ms" if "median_ms" in entry["current"] else "windows_per_second"
+            current, baseline = entry["current"][key], entry["baseline"][key]
+            entry["ratio"] = round(baseline / current if key == "median_ms" else current / baseline, 3)
+        report[name] = entry
+    return report
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--checkpoint", help="default: an untrained model of the default sizes")
     parser.add_argument("--protocol", default="dmmgan", help="without --checkpoint")
+    parser.add_argument("--baseline", type=Path,
+                        help="another checkout's src folder to time beside this one's, e.g. ../main/src")
     parser.add_argument("--repeats", type=int, default=200, help="timed calls per latency")
-    parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--rounds", type=int, default=5, help="turns the workers take per figure")
+    parser.add_argument("--no-busy", action="store_true", help="skip the busy-core latencies")
+    parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.worker:
+        Worker(args.checkpoint, args.protocol).serve()
+        return
 
-    predictor = (Predictor.from_checkpoint(args.checkpoint) if args.checkpoint
-                 else untrained_predictor(args.protocol))
-    protocol = predictor.protocol
-    budget_ms = 1000.0 / protocol.fps
-    # A realistic motion at the model's rate (the values do not change the timings).
-    source = generate_synthetic_archive(subjects=("S9",), sequences_per_subject=1, frames=600)
-    motion = next(iter(source.values()))[::protocol.frame_step]
-    history = motion[:protocol.observed_frames]
-    starts = np.arange(256) % (len(motion) - protocol.observed_frames)
-    batch = np.stack([motion[start:start + protocol.observed_frames] for start in starts])
-
+    workers = {"current": WorkerProcess(SOURCE, args)}
+    if args.baseline:
+        workers["baseline"] = WorkerProcess(args.baseline.resolve(), args)
     try:
-        import onnxruntime
-    except ImportError:
-        onnxruntime = None
-    with tempfile.TemporaryDirectory(prefix="dmmgan-latency-") as folder:
-        scripted = torch.jit.load(str(export(predictor, Path(folder) / "model.pt", "torchscript")))
-        onnx_bytes = (export(predictor, Path(folder) / "model.onnx", "onnx").read_bytes()
-                      if onnxruntime else None)
-    history_tensor = torch.from_numpy(np.ascontiguousarray(history[None]))
+        description = workers["current"].description
+        budget_ms = 1000.0 / description["fps"]
 
-    results: dict[str, dict] = {}
-    throughput: dict[str, dict] = {}
-    for threads in args.threads:
-        torch.set_num_threads(threads)
-        key = f"{threads}_thread{'s' if threads > 1 else ''}"
-        entry = {
-            "predictor": summary(timed(lambda: predictor(history), args.repeats), budget_ms),
-            "streaming_push": summary(timed(streaming_call(predictor, motion), args.repeats), budget_ms),
-        }
-        with torch.inference_mode():
-            entry["torchscript"] = summary(timed(lambda: scripted(history_tensor), args.repeats),
-                                           budget_ms)
-        if onnx_bytes is not None:
-            options = onnxruntime.SessionOptions()
-            options.intra_op_num_threads, options.inter_op_num_threads = threads, 1
-            session = onnxruntime.InferenceSession(onnx_bytes, options,
-                                                   providers=["CPUExecutionProvider"])
-            feed = {"history": history[None].astype(np.float32)}
-            entry["onnxruntime"] = summary(timed(lambda: session.run(None, feed), args.repeats),
-                                           budget_ms)
-        results[key] = entry
-        throughput[key] = {}
-        for size in (64, 256):
-            times = timed(lambda: predictor(batch[:size]), max(3, args.repeats // 20))
-            throughput[key][f"batch_{size}"] = round(size / statistics.median(times), 1)
+        def as_latency(name: str, times: list[float]) -> dict:
+            return latency_summary(times, budget_ms)
+
+        def as_throughput(name: str, times: list[float]) -> dict:
+            size = int(name.removeprefix("batch_"))
+            return {"windows_per_second": round(size / statistics.median(times), 1),
+                    "median_ms": round(1000 * statistics.median(times), 2), "calls": len(times)}
+
+        latency = compare(workers, list(LATENCIES), args.repeats, args.rounds, as_latency)
+        busy = None
+        if not args.no_busy:
+            with BusyCore():
+                busy = compare(workers, ["predictor_default", "predictor_1_thread"],
+                               max(args.rounds, args.repeats // 4), args.rounds, as_latency)
+        throughput = compare(workers, [f"batch_{size}" for size in BATCHES],
+                             max(args.rounds, args.repeats // 20), args.rounds, as_throughput)
+    finally:
+        for worker in workers.values():
+            worker.close()
 
     report = {
-        "model": {
-            "checkpoint": args.checkpoint,
-            "weights": "trained" if args.checkpoint else
-                       "untrained, default ModelConfig (latency depends on sizes, not weights)",
-            "protocol": protocol.name, "fps": protocol.fps,
-            "observed_frames": protocol.observed_frames,
-            "predicted_frames": protocol.predicted_frames,
-            "horizon_seconds": protocol.predicted_frames / protocol.fps,
-            "num_samples": protocol.num_samples,
-            "parameters": sum(p.numel() for p in predictor.model.parameters()),
-        },
+        "model": {"checkpoint": args.checkpoint,
+                  "weights": "trained" if args.checkpoint else
+                             "untrained, default ModelConfig (latency depends on sizes, not weights)",
+                  **{key: value for key, value in description.items()
+                     if key not in ("torch", "onnxruntime", "default_threads")}},
         "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(),
-                    "python": sys.version.split()[0], "torch": torch.__version__,
-                    "onnxruntime": onnxruntime.__version__ if onnxruntime else None},
-        "repeats": args.repeats,
-        "note": "p99 of few repeats is close to the maximum; batch 1 unless stated",
+                    "python": sys.version.split()[0], "torch": description["torch"],
+                    "onnxruntime": description["onnxruntime"],
+                    "torch_default_threads": description["default_threads"],
+                    "load_average_after": [round(value, 2) for value in os.getloadavg()]},
+        "code": {label: worker.source for label, worker in workers.items()},
+        "repeats": args.repeats, "rounds": args.rounds,
+        "note": ("medians over all calls of the interleaved rounds; ratio = baseline / current "
+                 "latency, or current / baseline throughput (above 1: current is faster); "
+                 "p99 of few calls is close to the maximum; batch 1 unless stated"),
         "frame_budget_ms": budget_ms,
-        "latency": results,
-        "throughput_predictions_per_second": throughput,
+        "latency": latency,
+        "latency_one_core_busy": busy,
+        "throughput_default_threads": throughput,
     }
+    if busy is not None:
+        report["busy_over_idle_default"] = {
+            label: round(busy["predictor_default"][label]["median_ms"]
+                         / latency["predictor_default"][label]["median_ms"], 3)
+            for label in workers}
     print(json.dumps(report, indent=2))
 
 

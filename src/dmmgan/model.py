@@ -14,7 +14,7 @@ Nothing here assumes a particular skeleton: ``ModelConfig.num_joints`` sets ``P`
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import torch
@@ -218,8 +218,17 @@ class BodyProjection(nn.Module):
         for child, parent in enumerate(parents[1:]):
             if parent > 0:
                 difference[child, parent - 1] = -1.0
-        self.register_buffer("to_bones", difference, persistent=False)  # D: (J-1, J-1)
-        self.register_buffer("to_joints", torch.linalg.inv(difference), persistent=False)
+        # D and D^-1 on flattened rows (P = 3 (J-1) features, joint j at 3j .. 3j+2), as
+        # right-hand factors: one (M, P) @ (P, P) product each, the fewest calls a roll-out
+        # step can make (an einsum over (J-1, 3) views was several times slower at batch 1).
+        eye = torch.eye(3)
+        self.register_buffer("to_bones", torch.kron(difference, eye).t().contiguous(),
+                             persistent=False)  # (P, P)
+        self.register_buffer("to_joints", torch.kron(torch.linalg.inv(difference).contiguous(), eye).t().contiguous(),
+                             persistent=False)  # (P, P)
+        # Sums each bone's 3 coordinates: (M, P) @ (P, J-1), and back: (M, J-1) @ (J-1, P).
+        self.register_buffer("per_bone", torch.kron(torch.eye(count), torch.ones(3, 1)),
+                             persistent=False)  # (P, J-1)
         self.register_buffer("mean", torch.zeros(count * 3), persistent=False)  # (P,)
         self.register_buffer("std", torch.ones(count * 3), persistent=False)  # (P,)
 
@@ -230,8 +239,7 @@ class BodyProjection(nn.Module):
 
     def bones(self, pose: Tensor) -> Tensor:
         """Normalised ``pose (..., P)`` -> bone vectors in metres ``(..., J-1, 3)``."""
-        joints = (pose * self.std + self.mean).unflatten(-1, (-1, 3))
-        return _along_joints(joints, self.to_bones)
+        return ((pose * self.std + self.mean) @ self.to_bones).unflatten(-1, (-1, 3))
 
     def lengths(self, pose: Tensor) -> Tensor:
         """Normalised observed ``pose (B, T_obs, P)`` -> mean bone lengths ``(B, J-1)``, metres."""
@@ -239,21 +247,35 @@ class BodyProjection(nn.Module):
 
     def forward(self, pose: Tensor, lengths: Tensor) -> Tensor:
         """Normalised ``pose (M, P)``, ``lengths (M, J-1)`` -> normalised ``(M, P)``."""
-        bones = self.bones(pose)
-        direction = bones / torch.linalg.vector_norm(bones, dim=-1, keepdim=True).clamp_min(1e-6)
-        joints = _along_joints(direction * lengths[..., None], self.to_joints)
-        return (joints.flatten(-2) - self.mean) / self.std
+        bones = (pose * self.std + self.mean) @ self.to_bones  # (M, P), metres
+        # Flat rows throughout, no (M, J-1, 3) views: fewer operations a roll-out step.
+        scale = lengths / torch.sqrt((bones * bones) @ self.per_bone).clamp_min(1e-6)  # (M, J-1)
+        joints = (bones * (scale @ self.per_bone.t())) @ self.to_joints
+        return (joints - self.mean) / self.std
 
 
-def _along_joints(vectors: Tensor, matrix: Tensor) -> Tensor:
-    """``matrix @ x`` for ``vectors x (..., J', 3)`` and ``matrix (J', J')``. As an einsum it
-    is one matrix product over all rows; a broadcast ``@`` runs one tiny product per row and
-    was 10 times slower (forward and backward, 640 rows, one CPU thread)."""
-    return torch.einsum("ij,...jk->...ik", matrix, vectors)
+def gru_update(input_gates: Tensor, hidden_gates: Tensor, h: Tensor, size: int) -> Tensor:
+    """One step of an ``nn.GRUCell`` of ``size`` hidden units from its two gate
+    pre-activations: ``input_gates = W_ih x + b_ih`` and ``hidden_gates = W_hh h + b_hh``, each
+    ``(M, 3H)`` in the cell's order ``(r, z, n)``; ``h (M, H)`` -> the next ``h (M, H)``.
+    Taking the pre-activations lets a roll-out compute the parts of them that do not change
+    from step to step only once. (``size`` is an int, not read from ``h``, so that an exported
+    graph holds constants, not shape computations.)"""
+    input_reset_update, input_new = input_gates.split([2 * size, size], dim=1)
+    hidden_reset_update, hidden_new = hidden_gates.split([2 * size, size], dim=1)
+    reset, update = torch.sigmoid(input_reset_update + hidden_reset_update).split([size, size], dim=1)
+    candidate = torch.tanh(torch.addcmul(input_new, reset, hidden_new))
+    # (1 - z) n + z h; torch.lerp is one operation less in eager mode, but nine in ONNX.
+    return torch.addcmul(candidate, update, h - candidate)
 
 
 class PoseGenerator(nn.Module):
-    """One GRU generator: rolls out future poses from a prior, predicting per-frame residuals."""
+    """One GRU generator: rolls out future poses from a prior, predicting per-frame residuals.
+
+    Each step is ``h = GRUCell([previous, prior], h)``, ``previous = project(previous +
+    head(h))``. The roll-out computes the prior's share of the input gates once, and one
+    product of ``h`` a step gives both the next step's hidden gates and the head's residual.
+    """
 
     def __init__(self, *, pose_dim: int, prior_dim: int, hidden: int) -> None:
         super().__init__()
@@ -268,25 +290,37 @@ class PoseGenerator(nn.Module):
         steps: int,
         teacher: Tensor | None = None,
         feed_teacher: Tensor | None = None,
-        project: Callable[[Tensor], Tensor] | None = None,
+        projection: BodyProjection | None = None,
+        lengths: Tensor | None = None,
     ) -> Tensor:
         """Roll out ``steps`` poses for ``M`` independent sequences.
 
         prior ``(M, prior_dim)``; last_pose ``(M, P)``, the input of the first step;
         teacher ``(M, steps, P)`` and feed_teacher ``(M, steps - 1)`` bool: where
         ``feed_teacher[m, t]``, step ``t + 1`` gets ``teacher[m, t]`` as its previous pose
-        instead of the prediction of step ``t``. ``project`` ``(M, P) -> (M, P)``, when given,
-        turns every predicted frame into a valid body before it is output and fed back.
-        Returns ``(M, steps, P)``.
+        instead of the prediction of step ``t``. ``projection`` with ``lengths (M, J-1)``,
+        when given, turns every predicted frame into a valid body with those bone lengths
+        before it is output and fed back. Returns ``(M, steps, P)``.
         """
+        cell, pose_dim = self.cell, self.head.out_features
+        gates = 3 * cell.hidden_size
+        pose_weight, prior_weight = cell.weight_ih.split([pose_dim, cell.input_size - pose_dim], dim=1)
+        pose_weight = pose_weight.t().contiguous()  # (P, 3H)
+        prior_gates = torch.addmm(cell.bias_ih, prior, prior_weight.t())  # (M, 3H), every step
+        hidden_weight = torch.cat([cell.weight_hh.t(), self.head.weight.t()], 1).contiguous()  # (H, 3H + P)
+        hidden_offset = torch.cat([cell.bias_hh, self.head.bias])  # (3H + P,)
         h = torch.tanh(self.init_hidden(prior))  # (M, H)
+        hidden_gates = torch.addmm(cell.bias_hh, h, cell.weight_hh.t())  # (M, 3H)
         previous = last_pose  # (M, P)
         outputs = []
         for t in range(steps):
-            h = self.cell(torch.cat([previous, prior], dim=-1), h)
-            previous = previous + self.head(h)  # residual: next = previous + delta
-            if project is not None:
-                previous = project(previous)
+            input_gates = torch.addmm(prior_gates, previous, pose_weight)  # (M, 3H)
+            h = gru_update(input_gates, hidden_gates, h, cell.hidden_size)
+            hidden_gates, residual = torch.addmm(hidden_offset, h, hidden_weight).split(
+                [gates, pose_dim], dim=1)  # (M, 3H), (M, P)
+            previous = previous + residual  # next = previous + delta
+            if projection is not None:
+                previous = projection(previous, lengths)
             outputs.append(previous)
             if feed_teacher is not None and t + 1 < steps:
                 previous = torch.where(feed_teacher[:, t, None], teacher[:, t], previous)
@@ -325,13 +359,14 @@ class PoseModule(nn.Module):
         )
         self.projection = BodyProjection(config.parents) if config.projects_bones else None
 
-    def _projector(self, observed_pose: Tensor, repeats: int = 1) -> Callable[[Tensor], Tensor] | None:
-        """The per-frame projection onto the observed bone lengths, for roll-outs of ``repeats``
-        sequences per history (``None`` when the poses are free)."""
+    def _projector(self, observed_pose: Tensor, repeats: int = 1) -> dict[str, Tensor | BodyProjection | None]:
+        """The keywords of :meth:`PoseGenerator.forward` that project every frame onto the
+        observed bone lengths, for roll-outs of ``repeats`` sequences per history (none when
+        the poses are free)."""
         if self.projection is None:
-            return None
+            return {}
         lengths = self.projection.lengths(observed_pose).repeat_interleave(repeats, dim=0)
-        return lambda pose: self.projection(pose, lengths)
+        return {"projection": self.projection, "lengths": lengths}
 
     def priors(self, observed_pose: Tensor) -> Tensor:
         """``(B, T_obs, P) -> (B, N, prior_dim)``: the priors ``z = f(l_E)``."""
@@ -350,12 +385,12 @@ class PoseModule(nn.Module):
                 priors.reshape(batch * cfg.num_samples, cfg.prior_dim),
                 last_pose.repeat_interleave(cfg.num_samples, dim=0),
                 cfg.predicted_frames,
-                project=self._projector(observed_pose, cfg.num_samples),
+                **self._projector(observed_pose, cfg.num_samples),
             )  # (B * N, T_pred, P)
             return flat.view(batch, cfg.num_samples, cfg.predicted_frames, cfg.pose_dim)
         project = self._projector(observed_pose)
         rollouts = [
-            generator(priors[:, n], last_pose, cfg.predicted_frames, project=project)
+            generator(priors[:, n], last_pose, cfg.predicted_frames, **project)
             for n, generator in enumerate(self.generators)
         ]
         return torch.stack(rollouts, dim=1)
@@ -390,13 +425,13 @@ class PoseModule(nn.Module):
         feed_teacher = (draws < ratio).to(observed_pose.device)  # (B, T_pred - 1)
         if self.config.share_generators:
             return self.generators[0](prior, last_pose, steps, teacher_pose, feed_teacher,
-                                      project=self._projector(observed_pose))
+                                      **self._projector(observed_pose))
         output = observed_pose.new_empty(batch, steps, self.config.pose_dim)
         for n in sample_index.unique().tolist():
             chosen = sample_index == n
             output[chosen] = self.generators[n](
                 prior[chosen], last_pose[chosen], steps, teacher_pose[chosen], feed_teacher[chosen],
-                project=self._projector(observed_pose[chosen]),
+                **self._projector(observed_pose[chosen]),
             )
         return output
 
@@ -443,6 +478,7 @@ class HipModule(nn.Module):
         ``(B, K, T_pred, 3)``. HipOnly returns one trajectory expanded (a view) over ``K``."""
         cfg = self.config
         batch, samples = future_pose.shape[:2]
+        sigma = cfg.hip_d_model
         encoded = self.history_encoder(observed_hip).flatten(1)  # (B, T_obs * sigma)
         history = self.history_projection(torch.cat([encoded, observed_hip.flatten(1)], 1))  # l_H: (B, sigma)
         last_hip = observed_hip[:, -1]  # (B, 3)
@@ -455,13 +491,25 @@ class HipModule(nn.Module):
             # HipOnly: the trajectory ignores the pose, so it is the same for all K samples.
             frames = self.step_embedding.expand(batch, -1, -1)  # (B, T_pred, sigma)
         h = torch.tanh(self.init_hidden(history))
-        # The step-invariant part of the GRU input, (M, T_pred, 2 sigma).
-        context = torch.cat([frames, history[:, None].expand_as(frames)], dim=-1)
+        # The GRU reads concat(l_P,t, l_H, previous hip). All but the previous hip are known
+        # before the loop: their share of the input gates is one product over all steps.
+        cell = self.cell
+        gates = 3 * cell.hidden_size
+        frame_weight, history_weight, hip_weight = cell.weight_ih.split([sigma, sigma, 3], dim=1)
+        step_gates = (frames @ frame_weight.t()
+                      + torch.addmm(cell.bias_ih, history, history_weight.t())[:, None])  # (M, T_pred, 3H)
+        hip_weight = hip_weight.t().contiguous()  # (3, 3H)
+        # One product of h a step gives the next step's hidden gates and the head's residual.
+        hidden_weight = torch.cat([cell.weight_hh.t(), self.head.weight.t()], 1).contiguous()  # (H, 3H + 3)
+        hidden_offset = torch.cat([cell.bias_hh, self.head.bias])  # (3H + 3,)
+        hidden_gates = torch.addmm(cell.bias_hh, h, cell.weight_hh.t())  # (M, 3H)
         previous = last_hip
         outputs = []
         for t in range(cfg.predicted_frames):
-            h = self.cell(torch.cat([context[:, t], previous], dim=-1), h)
-            previous = previous + self.head(h)
+            h = gru_update(torch.addmm(step_gates[:, t], previous, hip_weight), hidden_gates, h,
+                           cell.hidden_size)
+            hidden_gates, residual = torch.addmm(hidden_offset, h, hidden_weight).split([gates, 3], dim=1)
+            previous = previous + residual  # (M, 3)
             outputs.append(previous)
         hip = torch.stack(outputs, dim=1)  # (B * K or B, T_pred, 3)
         if cfg.use_pose_for_hip:

@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +29,28 @@ from dmmgan.methods import build_model
 from dmmgan.protocols import Protocol
 from dmmgan.representation import Normalizer
 from dmmgan.skeleton import Skeleton
+
+
+# A call that rolls out at most this many sequences (batch x N) runs on one CPU thread by
+# default: its small products finish before more threads pay for their start and their
+# synchronisation at each of the roll-out's few hundred operations. Past it, torch's count.
+SINGLE_THREAD_ROLLOUTS = 160
+
+
+@contextmanager
+def torch_threads(count: int | None) -> Iterator[None]:
+    """Run the block with ``count`` torch CPU threads (``None``: as they are) and restore the
+    previous count after it. ``torch.set_num_threads`` is process-wide, so threads of the
+    caller that run torch at the same time see the count too."""
+    previous = torch.get_num_threads()
+    if count is None or count == previous:
+        yield
+        return
+    torch.set_num_threads(count)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
 
 
 @dataclass(frozen=True)
@@ -93,10 +116,18 @@ class Predictor:
 
     ``stats`` holds the normalisation statistics as tensors on ``device``. The model is used in
     whatever mode it is in; :meth:`from_checkpoint` puts it in eval mode.
+
+    ``num_threads`` sets the CPU threads of every call (torch's process-wide count is set for
+    the call and restored after it). By default (``None``) a call of at most
+    :data:`SINGLE_THREAD_ROLLOUTS` roll-outs (batch x N; 16 histories at N = 10) runs on one
+    thread, and a larger one on torch's count: many threads make a small call slower, and
+    much slower when another process keeps a core busy.
     """
 
     def __init__(self, *, model: torch.nn.Module, normalizer: Normalizer, protocol: Protocol,
-                 skeleton: Skeleton, device: str | torch.device = "cpu") -> None:
+                 skeleton: Skeleton, device: str | torch.device = "cpu",
+                 num_threads: int | None = None) -> None:
+        self.num_threads = _checked_threads(num_threads)
         self.device = torch.device(device)
         self.model = model.to(self.device)
         self.normalizer = normalizer
@@ -108,7 +139,8 @@ class Predictor:
             self.model.use_statistics(self.stats)
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path, device: str | torch.device = "cpu") -> "Predictor":
+    def from_checkpoint(cls, path: str | Path, device: str | torch.device = "cpu", *,
+                        num_threads: int | None = None) -> "Predictor":
         content = load_checkpoint(path)
         try:
             config = RunConfig.from_resolved(content["config"])
@@ -122,7 +154,7 @@ class Predictor:
         load_state(model, content["model"], what="model", path=path)
         model.eval()
         return cls(model=model, normalizer=normalizer, protocol=protocol, skeleton=skeleton,
-                   device=device)
+                   device=device, num_threads=num_threads)
 
     @property
     def num_samples(self) -> int:
@@ -138,22 +170,33 @@ class Predictor:
         """:func:`decode_future` with this predictor's statistics."""
         return decode_future(pose, hip, origin, self.stats)
 
+    def threads_for(self, batch: int, num_threads: int | None = None) -> int | None:
+        """The CPU threads of a call on ``batch`` histories: ``num_threads``, else the
+        predictor's, else one for a small call and ``None`` (torch's count) for a large one."""
+        if num_threads is not None:
+            return _checked_threads(num_threads)
+        if self.num_threads is not None:
+            return self.num_threads
+        return 1 if batch * self.num_samples <= SINGLE_THREAD_ROLLOUTS else None
+
     @torch.inference_mode()
-    def predict_numpy(self, observed: np.ndarray) -> np.ndarray:
+    def predict_numpy(self, observed: np.ndarray, *, num_threads: int | None = None) -> np.ndarray:
         """``observed (B, T_obs, J, 3)`` -> ``(B, N, T_pred, J, 3)``: the evaluation interface.
 
         The last observed hip is subtracted in float64 before the model's float32, and added
         back in float64, so that world coordinates far from the origin (UTM, about 5e6 m, where
-        float32 steps are 0.5 m) keep millimetre precision."""
+        float32 steps are 0.5 m) keep millimetre precision. ``num_threads``: see
+        :meth:`threads_for`."""
         observed = np.asarray(observed, dtype=np.float64)
         origin = observed[:, -1:, :1]  # (B, 1, 1, 3)
-        history = torch.as_tensor((observed - origin).astype(np.float32), device=self.device)
-        pose, hip = self.model(*self.encode(history))
-        local = self.decode(pose, hip, history[:, -1, 0]).cpu().numpy()  # about the origin
+        with torch_threads(self.threads_for(len(observed), num_threads)):
+            history = torch.as_tensor((observed - origin).astype(np.float32), device=self.device)
+            pose, hip = self.model(*self.encode(history))
+            local = self.decode(pose, hip, history[:, -1, 0]).cpu().numpy()  # about the origin
         return local + origin[:, None]
 
     def __call__(self, history: np.ndarray | torch.Tensor, num_samples: int | None = None,
-                 *, fps: float | None = None) -> Prediction:
+                 *, fps: float | None = None, num_threads: int | None = None) -> Prediction:
         """``history (T_obs, J, 3)`` or ``(B, T_obs, J, 3)``, global, metres, at ``protocol.fps``,
         or at ``fps`` frames a second when given: it is then resampled to the model's rate by
         linear interpolation, ending at its last frame (:func:`resample_history`).
@@ -166,6 +209,7 @@ class Predictor:
 
         Only the last ``T_obs`` frames are used; fewer is an error. A few missing (NaN) joints
         are filled from the neighbouring frames with a warning (see :mod:`dmmgan.missing`).
+        ``num_threads`` overrides the predictor's CPU threads for this call.
         """
         array = history.detach().cpu().numpy() if isinstance(history, torch.Tensor) else np.asarray(history)
         single = array.ndim == 3
@@ -192,7 +236,7 @@ class Predictor:
                           stacklevel=2)
         # A DataError is a ValueError.
         batch = np.stack([validate_joints(name, item, self.skeleton) for item, name in zip(batch, names)])
-        joints = self.predict_numpy(batch)[:, :num_samples]
+        joints = self.predict_numpy(batch, num_threads=num_threads)[:, :num_samples]
         if single:
             joints = joints[0]
         hip = joints[..., 0, :]
@@ -204,3 +248,9 @@ class Predictor:
                                  for array in (joints, hip, pose))
         return Prediction(joints=joints, hip=hip, pose=pose, times=times, fps=self.protocol.fps)
 
+
+def _checked_threads(num_threads: int | None) -> int | None:
+    if num_threads is not None and (isinstance(num_threads, bool) or not isinstance(num_threads, int)
+                                    or num_threads < 1):
+        raise ValueError(f"num_threads must be a positive integer or None, got {num_threads!r}")
+    return num_threads

@@ -50,10 +50,13 @@ class StreamingPredictor:
     ...     prediction = stream.push(frame, timestamp)  # a Prediction, or None
     """
 
-    def __init__(self, predictor: Predictor, *, max_gap_seconds: float = 0.5) -> None:
+    def __init__(self, predictor: Predictor, *, max_gap_seconds: float = 0.5,
+                 num_threads: int | None = None) -> None:
         if not max_gap_seconds > 0:
             raise ValueError(f"max_gap_seconds must be positive, got {max_gap_seconds!r}")
         self.predictor = predictor
+        # The CPU threads of each prediction; None: the predictor's (one, for one history).
+        self.num_threads = predictor.threads_for(1, num_threads)
         self.max_gap_seconds = float(max_gap_seconds)
         self.period = 1.0 / predictor.protocol.fps
         self._history: deque[np.ndarray] = deque(maxlen=predictor.protocol.observed_frames)
@@ -98,7 +101,7 @@ class StreamingPredictor:
             completed = True
         self._last = (timestamp, frame)
         if completed and len(self._history) == self._history.maxlen:
-            return self.predictor(np.stack(self._history))
+            return self.predictor(np.stack(self._history), num_threads=self.num_threads)
         return None
 
     def _checked(self, frame: np.ndarray, timestamp: float) -> np.ndarray:
