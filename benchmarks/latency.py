@@ -48,7 +48,7 @@ from pathlib import Path
 import numpy as np
 
 SOURCE = Path(__file__).resolve().parent.parent / "src"
-WARMUP = 5
+WARMUP = 3
 LATENCIES = ("predictor_default", "predictor_1_thread", "streaming_push", "torchscript",
              "onnxruntime")
 BATCHES = (64, 256, 1024)
@@ -151,7 +151,8 @@ class Worker:
         for line in sys.stdin:
             request = json.loads(line)
             call = self.call(request["name"])
-            times = None if call is None else timed(call, request["repeats"])
+            warmup = 1 if request["name"].startswith("batch_") else WARMUP
+            times = None if call is None else timed(call, request["repeats"], warmup, request["seconds"])
             print(json.dumps(times), flush=True)
 
 
@@ -173,15 +174,19 @@ def untrained_predictor(protocol_name: str):
     return Predictor(model=model, normalizer=normalizer, protocol=protocol, skeleton=skeleton)
 
 
-def timed(call: Callable[[], object], repeats: int) -> list[float]:
-    """Wall-clock seconds of ``repeats`` calls, after a few untimed ones."""
-    for _ in range(WARMUP):
+def timed(call: Callable[[], object], repeats: int, warmup: int = WARMUP,
+          seconds: float = float("inf")) -> list[float]:
+    """Wall-clock seconds of ``repeats`` calls, after ``warmup`` untimed ones; fewer (at least
+    3) when they take more than ``seconds`` in all."""
+    for _ in range(warmup):
         call()
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
         call()
         times.append(time.perf_counter() - start)
+        if len(times) >= 3 and sum(times) > seconds:
+            break
     return times
 
 
@@ -227,8 +232,9 @@ class WorkerProcess:
             raise RuntimeError(f"the worker for {self.source} stopped (see its error above)")
         return json.loads(line)
 
-    def measure(self, name: str, repeats: int) -> list[float] | None:
-        self.process.stdin.write(json.dumps({"name": name, "repeats": repeats}) + "\n")
+    def measure(self, name: str, repeats: int, seconds: float) -> list[float] | None:
+        request = {"name": name, "repeats": repeats, "seconds": seconds}
+        self.process.stdin.write(json.dumps(request) + "\n")
         self.process.stdin.flush()
         return self._reply()
 
@@ -257,16 +263,19 @@ def latency_summary(times: list[float], budget_ms: float) -> dict[str, float]:
 
 
 def compare(workers: dict[str, WorkerProcess], names: list[str], repeats: int, rounds: int,
-            summarise: Callable[[str, list[float]], dict]) -> dict[str, dict]:
-    """``{name: {worker: summary, "ratio": baseline / current}}``, the workers taking turns."""
+            summarise: Callable[[str, list[float]], dict], seconds: float) -> dict[str, dict]:
+    """``{name: {worker: summary, "ratio": baseline / current}}``, the workers taking turns;
+    each turn stops after ``seconds`` of calls."""
     report: dict[str, dict] = {}
     for name in names:
+        print(f"timing {name}", file=sys.stderr, flush=True)
         times: dict[str, list[float] | None] = {label: [] for label in workers}
         for _ in range(rounds):
             for label, worker in workers.items():
-                chunk = worker.measure(name, max(1, repeats // rounds))
+                chunk = worker.measure(name, max(1, repeats // rounds), seconds)
                 times[label] = None if chunk is None or times[label] is None else times[label] + chunk
         entry = {label: summarise(name, value) if value else None for label, value in times.items()}
+        print(f"  {name}: {json.dumps(entry)}", file=sys.stderr, flush=True)
         if entry.get("baseline") and entry.get("current"):
             key = "median_ms" if "median_ms" in entry["current"] else "windows_per_second"
             current, baseline = entry["current"][key], entry["baseline"][key]
@@ -283,6 +292,8 @@ def main(argv: list[str] | None = None) -> None:
                         help="another checkout's src folder to time beside this one's, e.g. ../main/src")
     parser.add_argument("--repeats", type=int, default=200, help="timed calls per latency")
     parser.add_argument("--rounds", type=int, default=5, help="turns the workers take per figure")
+    parser.add_argument("--seconds", type=float, default=4.0,
+                        help="the most a worker's turn at one figure takes (at least 3 calls)")
     parser.add_argument("--no-busy", action="store_true", help="skip the busy-core latencies")
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -305,14 +316,16 @@ def main(argv: list[str] | None = None) -> None:
             return {"windows_per_second": round(size / statistics.median(times), 1),
                     "median_ms": round(1000 * statistics.median(times), 2), "calls": len(times)}
 
-        latency = compare(workers, list(LATENCIES), args.repeats, args.rounds, as_latency)
+        latency = compare(workers, list(LATENCIES), args.repeats, args.rounds, as_latency,
+                          args.seconds)
         busy = None
         if not args.no_busy:
             with BusyCore():
                 busy = compare(workers, ["predictor_default", "predictor_1_thread"],
-                               max(args.rounds, args.repeats // 4), args.rounds, as_latency)
+                               args.repeats, args.rounds, as_latency, args.seconds)
         throughput = compare(workers, [f"batch_{size}" for size in BATCHES],
-                             max(args.rounds, args.repeats // 20), args.rounds, as_throughput)
+                             max(args.rounds, args.repeats // 20), args.rounds, as_throughput,
+                             args.seconds)
     finally:
         for worker in workers.values():
             worker.close()

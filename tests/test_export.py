@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from dmmgan.cli import main
-from dmmgan.export import export
+from dmmgan.export import export, onnx_session
 from dmmgan.protocols import get_protocol
 from dmmgan.windows import make_windows
 
@@ -53,12 +53,15 @@ def test_onnx_matches_the_eager_model_for_any_batch(tiny_predictor, histories, t
     path = export(tiny_predictor, tmp_path / "model.onnx", "onnx")
     metadata = {entry.key: entry.value for entry in onnx.load(str(path)).metadata_props}
     assert json.loads(metadata["dmmgan"])["output"]["shape"] == ["B", 10, 20, 17, 3]
-    session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    assert [i.name for i in session.get_inputs()] == ["history"]
     expected = tiny_predictor.predict_numpy(histories)
-    for batch in (histories, histories[:1]):
-        (joints,) = session.run(None, {"history": batch.astype(np.float32)})
-        np.testing.assert_allclose(joints, expected[:len(batch)], atol=ATOL_METRES, rtol=0)
+    plain = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    for session in (plain, onnx_session(path)):  # onnx_session: all graph optimisations
+        assert [i.name for i in session.get_inputs()] == ["history"]
+        for batch in (histories, histories[:1]):
+            (joints,) = session.run(None, {"history": batch.astype(np.float32)})
+            np.testing.assert_allclose(joints, expected[:len(batch)], atol=ATOL_METRES, rtol=0)
+    with pytest.raises(ValueError, match="num_threads"):
+        onnx_session(path, num_threads=0)
 
 
 def test_the_export_command_writes_the_file(tiny_checkpoint, tmp_path, capsys):

@@ -18,6 +18,8 @@ A JSON description (protocol, skeleton, shapes) travels with each file: TorchScr
 - ONNX (opset 17, input ``history``, output ``joints``): exported by torch's TorchScript-based
   exporter (``dynamo=False``), which needs no ``onnxscript``; writing the metadata needs the
   ``onnx`` package and running the file ``onnxruntime``: ``pip install 'dmmgan[export]'``.
+  :func:`onnx_session` opens it with the settings it was timed with (one thread for one
+  history, sequential execution, all graph optimisations).
 
 Both exporters are deprecated upstream, deliberately used here, so their deprecation notices
 are silenced during :func:`export`.
@@ -128,3 +130,25 @@ def _export_onnx(module: nn.Module, example: torch.Tensor, path: Path, descripti
     entry = model.metadata_props.add()
     entry.key, entry.value = "dmmgan", description
     onnx.save(model, str(path))
+
+
+def onnx_session(path: str | Path, *, num_threads: int = 1):
+    """An ``onnxruntime.InferenceSession`` for an exported ONNX file, set up for low latency:
+    ``num_threads`` intra-op threads (one suits batch 1: the graph is a long chain of small
+    operations, which more threads only synchronise), sequential execution, every graph
+    optimisation, no spinning threads. ``session.run(None, {"history": (B, T_obs, J, 3)
+    float32})[0]`` is ``joints (B, N, T_pred, J, 3)``."""
+    try:
+        import onnxruntime
+    except ImportError as error:
+        raise ValueError("running ONNX needs onnxruntime: pip install 'dmmgan[export]'") from error
+    if isinstance(num_threads, bool) or not isinstance(num_threads, int) or num_threads < 1:
+        raise ValueError(f"num_threads must be a positive integer, got {num_threads!r}")
+    options = onnxruntime.SessionOptions()
+    options.intra_op_num_threads, options.inter_op_num_threads = num_threads, 1
+    options.execution_mode = onnxruntime.ExecutionMode.ORT_SEQUENTIAL
+    options.graph_optimization_level = onnxruntime.GraphOptimizationLevel.ORT_ENABLE_ALL
+    # Idle threads that spin steal the core from whatever else runs (another process, the
+    # caller's own threads), which on a busy machine costs more than it saves.
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    return onnxruntime.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
