@@ -55,8 +55,11 @@ class StreamingPredictor:
         if not max_gap_seconds > 0:
             raise ValueError(f"max_gap_seconds must be positive, got {max_gap_seconds!r}")
         self.predictor = predictor
+        if num_threads is not None and (isinstance(num_threads, bool) or not isinstance(num_threads, int)
+                                        or num_threads < 1):
+            raise ValueError(f"num_threads must be a positive integer or None, got {num_threads!r}")
         # The CPU threads of each prediction; None: the predictor's (one, for one history).
-        self.num_threads = predictor.threads_for(1, num_threads)
+        self.num_threads = num_threads
         self.max_gap_seconds = float(max_gap_seconds)
         self.period = 1.0 / predictor.protocol.fps
         self._history: deque[np.ndarray] = deque(maxlen=predictor.protocol.observed_frames)
@@ -101,7 +104,10 @@ class StreamingPredictor:
             completed = True
         self._last = (timestamp, frame)
         if completed and len(self._history) == self._history.maxlen:
-            return self.predictor(np.stack(self._history), num_threads=self.num_threads)
+            history = np.stack(self._history)
+            if self.num_threads is None:
+                return self.predictor(history)
+            return self.predictor(history, num_threads=self.num_threads)
         return None
 
     def _checked(self, frame: np.ndarray, timestamp: float) -> np.ndarray:
