@@ -51,7 +51,7 @@ import numpy as np
 
 from dmmgan.data import validate_joints
 from dmmgan.missing import MissingJointsWarning, fill_missing_joints
-from dmmgan.predict import Prediction, Predictor
+from dmmgan.predict import Prediction, Predictor, checked_threads
 from dmmgan.skeleton import Skeleton
 
 # Grid times within this many seconds of a frame's timestamp count as reached by it.
@@ -268,8 +268,10 @@ class StreamingPredictor:
     """
 
     def __init__(self, predictor: Predictor, *, max_gap_seconds: float = 0.5,
-                 timestamp_unit: str = "s") -> None:
+                 timestamp_unit: str = "s", num_threads: int | None = None) -> None:
         self.predictor = predictor
+        # The CPU threads of each prediction; None: the predictor's (one, for one history).
+        self.num_threads = checked_threads(num_threads)
         self.max_gap_seconds = check_max_gap(max_gap_seconds)
         self.clock = StreamClock(unit=timestamp_unit, max_gap_seconds=self.max_gap_seconds)
         protocol = predictor.protocol
@@ -308,5 +310,14 @@ class StreamingPredictor:
             self._warned = True
         self.clock.commit(seconds)
         if self._frames.add(frame, seconds):
-            return self.predictor(self._frames.history)
+            return predict_with_threads(self.predictor, self._frames.history, self.num_threads)
         return None
+
+
+def predict_with_threads(predictor: Predictor, history: np.ndarray,
+                         num_threads: int | None) -> Prediction:
+    """``predictor(history)``, on ``num_threads`` CPU threads when given (a stand-in predictor
+    without the keyword works when it is not)."""
+    if num_threads is None:
+        return predictor(history)
+    return predictor(history, num_threads=num_threads)

@@ -26,8 +26,9 @@ from collections.abc import Hashable, Mapping, Sequence
 import numpy as np
 
 from dmmgan.missing import MissingJointsWarning
-from dmmgan.predict import Prediction, Predictor
-from dmmgan.streaming import FrameResampler, StreamClock, check_max_gap, frame_name
+from dmmgan.predict import Prediction, Predictor, checked_threads
+from dmmgan.streaming import (FrameResampler, StreamClock, check_max_gap, frame_name,
+                              predict_with_threads)
 
 
 class TrackLimitWarning(UserWarning):
@@ -45,8 +46,10 @@ class MultiPersonPredictor:
 
     def __init__(self, predictor: Predictor, *, max_gap_seconds: float = 0.5,
                  forget_after_seconds: float = 2.0, max_tracks: int = 32,
-                 timestamp_unit: str = "s") -> None:
+                 timestamp_unit: str = "s", num_threads: int | None = None) -> None:
         self.predictor = predictor
+        # The CPU threads of each batched call; None: the predictor's policy.
+        self.num_threads = checked_threads(num_threads)
         self.max_gap_seconds = check_max_gap(max_gap_seconds)
         if not forget_after_seconds > 0:
             raise ValueError(f"forget_after_seconds must be positive, got {forget_after_seconds!r}")
@@ -145,7 +148,8 @@ class MultiPersonPredictor:
                 due.append(track)
         if not due:
             return {}
-        batch = self.predictor(np.stack([self._tracks[track].history for track in due]))
+        batch = predict_with_threads(
+            self.predictor, np.stack([self._tracks[track].history for track in due]), self.num_threads)
         return {track: Prediction(joints=batch.joints[index], hip=batch.hip[index],
                                   pose=batch.pose[index], times=batch.times, fps=batch.fps)
                 for index, track in enumerate(due)}
