@@ -1,8 +1,17 @@
 """Resampling motion in time, by linear interpolation between neighbouring frames.
 
 One rule for every place that changes a motion's rate: a history handed to the predictor at
-another rate (:func:`resample_history`, which ends at the history's last frame) and an archive
-read at another rate than a protocol's (:func:`resample_sequence`, which starts at its first).
+another rate (:func:`resample_history`, which ends at the history's last frame), an archive
+read at another rate than a protocol's (:func:`resample_sequence`, which starts at its first),
+and timestamped frames put onto a uniform grid (:func:`resample_uniform`): trackers stamp
+each frame with the time it was captured, the stamps jitter by a few milliseconds and frames
+get dropped, but dmmgan's windows count frames at one rate.
+
+>>> times = np.array([0.0, 0.034, 0.066, 0.1])  # about 30 Hz, with jitter
+>>> frames = times[:, None, None] * np.ones((4, 1, 3))  # one joint moving 1 m/s
+>>> grid = resample_uniform(times, frames, fps=30.0)
+>>> grid.shape, round(float(grid[1, 0, 0]), 4)  # its frame 1 is at 1/30 s
+((4, 1, 3), 0.0333)
 """
 
 from __future__ import annotations
@@ -40,12 +49,40 @@ def resample_sequence(joints: np.ndarray, fps: float, target_fps: float) -> np.n
     """
     if not (math.isfinite(target_fps) and target_fps > 0):
         raise ValueError(f"target_fps must be a positive number of frames a second, got {target_fps!r}")
-    if math.isclose(fps, target_fps) or len(joints) == 0:
+    if math.isclose(fps, target_fps) or len(joints) < 2:
         return joints
-    frames = math.floor((len(joints) - 1) / fps * target_fps + 1e-9) + 1
-    if len(joints) == 1:
-        return joints
-    # The last `frames` frames of the sequence at the new rate start within a frame of time 0;
-    # take them from the start instead by reversing time twice.
-    reversed_in_time = joints[None, ::-1]
-    return resample_history(reversed_in_time, fps, target_fps, frames)[0, ::-1].astype(joints.dtype)
+    times = np.arange(len(joints)) / fps
+    return resample_uniform(times, joints, target_fps).astype(joints.dtype, copy=False)
+
+
+def median_rate(times: np.ndarray) -> float:
+    """The frame rate (Hz) of strictly increasing ``times (T,)`` in seconds: one over the median
+    interval between frames, rounded to 1 mHz (a 30 Hz camera's 33,333,333 ns gives 30.0).
+    Robust to dropped frames and jitter; needs at least two frames."""
+    intervals = np.diff(np.asarray(times, dtype=np.float64))
+    if len(intervals) == 0:
+        raise ValueError("one frame has no frame rate; need at least two timestamps")
+    if not (intervals > 0).all():
+        frame = int(np.flatnonzero(intervals <= 0)[0]) + 1
+        raise ValueError(f"timestamps must increase strictly, but frame {frame} is not after "
+                         f"frame {frame - 1}")
+    return round(1.0 / float(np.median(intervals)), 3)
+
+
+def resample_uniform(times: np.ndarray, frames: np.ndarray, fps: float) -> np.ndarray:
+    """``frames (T, J, 3)`` at strictly increasing ``times (T,)`` in seconds -> ``(T', J, 3)``
+    at ``times[0] + k / fps`` for ``k = 0, 1, ...`` up to ``times[-1]``, by linear
+    interpolation in time. Frames already on that grid come back unchanged."""
+    if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a positive number of frames a second, got {fps!r}")
+    times = np.asarray(times, dtype=np.float64)
+    if len(times) == 1:
+        return np.asarray(frames).copy()
+    duration = times[-1] - times[0]
+    count = int(math.floor(duration * fps + 1e-6)) + 1
+    grid = times[0] + np.arange(count) / fps
+    after = np.clip(np.searchsorted(times, grid, side="right"), 1, len(times) - 1)
+    before = after - 1
+    weight = np.clip((grid - times[before]) / (times[after] - times[before]), 0.0, 1.0)
+    weight = weight[:, None, None]
+    return (1 - weight) * frames[before] + weight * frames[after]

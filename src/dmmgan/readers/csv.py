@@ -14,7 +14,7 @@ finite number are errors that name the line and the column. An empty cell or ``n
 missing coordinate: that joint is filled from the neighbouring frames
 (:func:`dmmgan.missing.fill_missing_joints`). With a ``time`` column the frames are resampled
 onto a uniform grid at ``fps``, by default the median rate of the times
-(:mod:`dmmgan.readers.timing`); frames already uniform come back as they are.
+(:func:`dmmgan.resample.resample_uniform`); frames already uniform come back as they are.
 
 >>> import tempfile
 >>> path = Path(tempfile.mkdtemp()) / "walk.csv"
@@ -36,7 +36,7 @@ import numpy as np
 
 from dmmgan.data import DataError
 from dmmgan.missing import MissingJointsWarning, fill_missing_joints
-from dmmgan.readers.timing import median_rate, resample_uniform
+from dmmgan.resample import median_rate, resample_uniform
 from dmmgan.skeleton import H36M_17, Skeleton
 
 TIME_COLUMN = "time"

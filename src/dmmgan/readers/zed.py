@@ -84,7 +84,7 @@ import numpy as np
 
 from dmmgan.data import DataError, UpAxisWarning
 from dmmgan.missing import MissingJointsWarning, fill_missing_joints
-from dmmgan.readers.timing import median_rate, resample_uniform
+from dmmgan.resample import median_rate, resample_uniform
 from dmmgan.skeleton import H36M_17
 
 UNITS = {"MILLIMETER": 1e-3, "CENTIMETER": 1e-2, "METER": 1.0, "INCH": 0.0254, "FOOT": 0.3048}
