@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces docs/RESULTS.md: trains its rows two at a time (one thread each, as measured),
-# then evaluates every row once on the test split. The session-3 rows (plausible futures) come
-# first; the rows of sessions 1 and 2 were measured with the code of commit abd005c, whose
+# then evaluates every row once on the test split. The session-3 rows (plausible futures) and
+# session 4's dlow-protocol rows come first; the rows of sessions 1 and 2 were measured with the code of commit abd005c, whose
 # defaults differ (check it out to reproduce them exactly).
 #   benchmarks/h36m_results.sh path/to/h36m_17j_50hz.npz [runs-folder]
 set -euo pipefail
@@ -32,6 +32,15 @@ for name in h36m-dmmgan-v3 h36m-mmgan-v3 h36m-dlow-adapted h36m-stpotr; do
 done
 for method in zero-velocity constant-velocity; do
     $dmmgan evaluate --method $method --data "$data" --protocol dmmgan --json "$runs/results/dmmgan-$method.json"
+done
+# Session 4: the dlow protocol through 10 FPS models, and the pose-only DLow beside them.
+train_together dlow-10fps:-:h36m-dlow10-mmgan:h36m-dlow10-mmgan dlow-10fps:-:h36m-dlow10-dmmgan:h36m-dlow10-dmmgan
+train_together dlow:-:h36m-dlow-protocol-dlow-pose:h36m-dlow-protocol-dlow-pose
+for name in h36m-dlow10-mmgan h36m-dlow10-dmmgan h36m-dlow-protocol-dlow-pose; do
+    $dmmgan evaluate --checkpoint "$runs/$name/best.pt" --data "$data" --protocol dlow --json "$runs/results/dlow-$name.json"
+done
+for method in zero-velocity constant-velocity; do
+    $dmmgan evaluate --method $method --data "$data" --protocol dlow --json "$runs/results/dlow-$method.json"
 done
 [ "${SESSION3_ONLY:-0}" = 1 ] && exit 0
 train_together dmmgan:dmmgan:h36m-dmmgan-always:h36m-dmmgan dmmgan:mmgan:h36m-dmmgan:h36m-mmgan
