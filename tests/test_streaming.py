@@ -104,9 +104,9 @@ class _Recording:
         self.predictor, self.protocol, self.skeleton = predictor, predictor.protocol, predictor.skeleton
         self.histories: list[np.ndarray] = []
 
-    def __call__(self, history: np.ndarray):
+    def __call__(self, history: np.ndarray, *, num_threads=None):
         self.histories.append(history)
-        return self.predictor(history)
+        return self.predictor(history, num_threads=num_threads)
 
 
 def test_missing_joints_are_filled_from_the_previous_frame_with_one_warning(tiny_predictor, motion):

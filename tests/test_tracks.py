@@ -33,9 +33,9 @@ class _Counting:
         self.predictor, self.protocol, self.skeleton = predictor, predictor.protocol, predictor.skeleton
         self.batch_sizes: list[int] = []
 
-    def __call__(self, history: np.ndarray):
+    def __call__(self, history: np.ndarray, *, num_threads=None):
         self.batch_sizes.append(len(history) if history.ndim == 4 else 1)
-        return self.predictor(history)
+        return self.predictor(history, num_threads=num_threads)
 
 
 def test_two_people_get_one_model_call_per_frame_and_the_futures_of_their_own_streams(

@@ -310,14 +310,6 @@ class StreamingPredictor:
             self._warned = True
         self.clock.commit(seconds)
         if self._frames.add(frame, seconds):
-            return predict_with_threads(self.predictor, self._frames.history, self.num_threads)
+            return self.predictor(self._frames.history, num_threads=self.num_threads)
         return None
 
-
-def predict_with_threads(predictor: Predictor, history: np.ndarray,
-                         num_threads: int | None) -> Prediction:
-    """``predictor(history)``, on ``num_threads`` CPU threads when given (a stand-in predictor
-    without the keyword works when it is not)."""
-    if num_threads is None:
-        return predictor(history)
-    return predictor(history, num_threads=num_threads)

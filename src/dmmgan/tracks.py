@@ -27,8 +27,7 @@ import numpy as np
 
 from dmmgan.missing import MissingJointsWarning
 from dmmgan.predict import Prediction, Predictor, checked_threads
-from dmmgan.streaming import (FrameResampler, StreamClock, check_max_gap, frame_name,
-                              predict_with_threads)
+from dmmgan.streaming import FrameResampler, StreamClock, check_max_gap, frame_name
 
 
 class TrackLimitWarning(UserWarning):
@@ -148,8 +147,8 @@ class MultiPersonPredictor:
                 due.append(track)
         if not due:
             return {}
-        batch = predict_with_threads(
-            self.predictor, np.stack([self._tracks[track].history for track in due]), self.num_threads)
+        batch = self.predictor(np.stack([self._tracks[track].history for track in due]),
+                               num_threads=self.num_threads)
         return {track: Prediction(joints=batch.joints[index], hip=batch.hip[index],
                                   pose=batch.pose[index], times=batch.times, fps=batch.fps)
                 for index, track in enumerate(due)}
