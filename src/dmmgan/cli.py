@@ -13,7 +13,7 @@ from dmmgan import __version__
 from dmmgan.baselines import BASELINES
 from dmmgan.checkpoint import CheckpointError
 from dmmgan.config import VARIANTS
-from dmmgan.data import DataError, MotionArchive, load_archive
+from dmmgan.data import DataError, MotionArchive, load_archive, save_npz
 from dmmgan.datasets import dataset_for
 from dmmgan.devices import resolve_device
 from dmmgan.methods import METHODS
@@ -108,14 +108,7 @@ def _data_convert(args: argparse.Namespace) -> None:
             sequences[key] = resample_sequence(joints, archive.fps, args.fps)
     converted = MotionArchive(sequences=sequences, fps=args.fps, skeleton=archive.skeleton,
                               source=str(out))  # validates the resampled sequences
-    out.parent.mkdir(parents=True, exist_ok=True)
-    partial = out.with_name(f".{out.name}.partial")
-    try:
-        with open(partial, "wb") as file:  # a file object: np.savez adds no second suffix
-            np.savez(file, **converted.sequences)
-        partial.replace(out)
-    finally:
-        partial.unlink(missing_ok=True)
+    save_npz(out, converted.sequences)
     print(f"wrote {out}: {len(converted.sequences)} sequences, {converted.num_frames:,} frames at "
           f"{converted.fps:g} Hz ({converted.num_frames / converted.fps:.1f} s), metres, z up")
 

@@ -26,6 +26,7 @@ These sources are read (:data:`SUPPORTED_FORMATS`):
 
 from __future__ import annotations
 
+import os
 import re
 import warnings
 import zipfile
@@ -168,6 +169,22 @@ class MotionArchive:
     def num_frames(self) -> int:
         return sum(len(joints) for joints in self.sequences.values())
 
+
+
+def save_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> Path:
+    """Write ``arrays`` to the ``.npz`` at ``path`` atomically: a hidden ``.partial`` file in the
+    same folder, then a rename, so a failed write leaves nothing half written and replaces
+    nothing."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(f".{path.name}.partial")
+    try:
+        with open(partial, "wb") as file:  # a file object: np.savez adds no second suffix
+            np.savez(file, **arrays)
+        os.replace(partial, path)
+    finally:
+        partial.unlink(missing_ok=True)
+    return path
 
 def _natural(text: str) -> tuple:
     return tuple(int(part) if part.isdigit() else part for part in re.split(r"(\d+)", text))

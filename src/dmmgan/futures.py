@@ -18,13 +18,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from dmmgan.data import DataError, MotionArchive
+from dmmgan.data import DataError, MotionArchive, save_npz
 from dmmgan.predict import Predictor, resample_history
 from dmmgan.protocols import Protocol
 
@@ -147,17 +146,9 @@ def save_futures(futures: Futures, path: str | Path) -> Path:
     path = Path(path)
     if path.suffix != ".npz":
         raise ValueError(f"cannot write {str(path)!r}: the futures are written to an .npz file")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(f".{path.name}.partial")
-    try:
-        with open(partial, "wb") as file:
-            np.savez(file, times=futures.times, start_times=futures.start_times,
-                     keys=np.array(futures.keys, dtype=str), observed=futures.observed,
-                     predicted=futures.predicted, source_fps=np.float64(futures.source_fps),
-                     fps=np.float64(futures.protocol.fps),
-                     protocol=np.array(json.dumps(futures.protocol.to_dict())))
-        os.replace(partial, path)
-    except BaseException:
-        partial.unlink(missing_ok=True)
-        raise
-    return path
+    return save_npz(path, {
+        "times": futures.times, "start_times": futures.start_times,
+        "keys": np.array(futures.keys, dtype=str), "observed": futures.observed,
+        "predicted": futures.predicted, "source_fps": np.float64(futures.source_fps),
+        "fps": np.float64(futures.protocol.fps),
+        "protocol": np.array(json.dumps(futures.protocol.to_dict()))})
