@@ -19,8 +19,8 @@ FULL = [("apd", "APD"), ("ade", "ADE pose"), ("ade_hip", "ADE traj"), ("fde", "F
         ("mmfde", "MMFDE pose"), ("mmfde_hip", "MMFDE traj")]
 POSE = [("apd", "APD"), ("ade", "ADE"), ("fde", "FDE"), ("mmade", "MMADE"), ("mmfde", "MMFDE")]
 REALISM = [("limb_stretch", "stretch"), ("implausible@1s", "impl@1s"), ("implausible@2s", "impl@2s"),
-           ("off_floor@2s", "floor@2s"), ("effective_samples", "eff. N")]
-PERCENT = {"limb_stretch", "implausible@1s", "implausible@2s", "off_floor@2s"}
+           ("off_floor@2s", "floor@2s"), ("jump", "jump"), ("effective_samples", "eff. N")]
+PERCENT = {"limb_stretch", "implausible@1s", "implausible@2s", "off_floor@2s", "jump"}
 # Not per window, so not in a report's "not_applicable": it needs N > 1.
 NEEDS_SAMPLES = {"effective_samples"}
 

@@ -44,7 +44,7 @@ from dmmgan.predict import Predictor
 from dmmgan.windows import WindowSet, make_windows
 
 KEEP = ("apd", "ade", "fde", "mmade", "mmfde", "ade_hip", "fde_hip", "limb_stretch", "limb_jitter",
-        "implausible@1s", "implausible@2s", "off_floor@1s", "off_floor@2s", "effective_samples")
+        "implausible@1s", "implausible@2s", "off_floor@1s", "off_floor@2s", "jump", "effective_samples")
 
 
 def subset(windows: WindowSet, count: int) -> WindowSet:

@@ -38,7 +38,7 @@ def main() -> None:
                           make_windows(archive, protocol, "val", split), progress=False,
                           realism_reference=reference)
         keep = ("apd", "ade", "fde", "mmade", "mmfde", "ade_hip", "fde_hip", "limb_stretch",
-                "implausible@1s", "implausible@2s", "off_floor@1s", "off_floor@2s", "effective_samples")
+                "implausible@1s", "implausible@2s", "off_floor@1s", "off_floor@2s", "jump", "effective_samples")
         print(json.dumps({"checkpoint": path, "step": content["state"]["step"],
                           **{k: round(report["metrics"][k], 4) for k in keep if k in report["metrics"]},
                           "useful_samples": [round(x, 3) for x in report.get("useful_samples", [])],

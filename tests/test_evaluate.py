@@ -80,8 +80,9 @@ def test_zero_velocity_by_hand() -> None:
                 "fde_hip": 0.15, "mmade_hip": 0.1, "mmfde_hip": 0.15, "ade_hip_best": 0.1,
                 "fde_hip_best": 0.15, "de@0.5s": 0.5, "de@1s": 1.0, "de@1.5s": 1.5,
                 "mpjpe@0.5s": 0.35, "mpjpe@1s": 0.7, "mpjpe@1.5s": 1.05, "effective_samples": 1.0,
-                "off_floor@1s": 0.0}
+                "off_floor@1s": 0.0, "jump": 0.0}
     assert report["metrics"] == pytest.approx(expected, abs=1e-5)
+    assert report["jump_cut"] == pytest.approx(0.5)  # the truth's first step; standing still is below it
     assert list(report["metrics"])[:len(MAIN_METRICS)] == list(MAIN_METRICS)
     assert report["useful_samples"] == [1.0, 0.0]
 
@@ -186,7 +187,7 @@ def test_one_sample_has_no_sample_shares_and_the_table_says_so() -> None:
     several = evaluate(_predictor("zero-velocity"), windows, progress=False)
     header, _, single_row, several_row = format_table({"single": single, "several": several}).splitlines()
     columns = header.split()
-    assert columns[-5:] == ["stretch", "impl@1s", "impl@2s", "floor@2s", "eff.N"]
+    assert columns[-6:] == ["stretch", "impl@1s", "impl@2s", "floor@2s", "jump", "eff.N"]
     cells = dict(zip(columns, single_row.split()))
     assert (cells["apd"], cells["stretch"], cells["impl@1s"], cells["eff.N"]) == ("n/a", "0.0%", "-", "n/a")
     cells = dict(zip(columns, several_row.split()))
@@ -244,7 +245,7 @@ def test_json_report(saved_run) -> None:
     realism = [f"{name}@{seconds}s" for name in ("realism", "implausible") for seconds in ("1", "2")]
     assert set(report["metrics"]) == {*MAIN_METRICS, "ade_hip_best", "fde_hip_best", *horizons,
                                       "limb_stretch", "limb_jitter", *realism, "effective_samples",
-                                      "off_floor@1s", "off_floor@2s"}
+                                      "off_floor@1s", "off_floor@2s", "jump"}
     assert set(report["per_action"]) == {"Crouching", "Mixed", "Sitting", "Waiting", "Walking", "Waving"}
     assert sum(action["num_windows"] for action in report["per_action"].values()) == 660
     for action in report["per_action"].values():

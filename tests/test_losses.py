@@ -14,6 +14,7 @@ from dmmgan.losses import (
     critic_loss,
     generator_adversarial_loss,
     gradient_penalty,
+    horizon_weights,
     pose_distance_per_sample,
     similarity_loss,
     teacher_forcing_loss,
@@ -109,7 +110,7 @@ def test_hinge_similarity_gradient_pushes_the_closest_pair_apart() -> None:
 
 def test_similarity_loss_rejects_bad_arguments() -> None:
     pred = _samples(*SIMILAR)
-    with pytest.raises(ValueError, match="paper.*hinge"):
+    with pytest.raises(ValueError, match="paper.*hinge.*sequence"):
         similarity_loss(pred, epsilon=1.0, variant="mse")
     with pytest.raises(ValueError, match="at least 2 samples"):
         similarity_loss(pred[:, :1], epsilon=1.0)
@@ -278,3 +279,46 @@ def test_similarity_loss_can_leave_the_best_sample_out() -> None:
     assert pred.grad[0, 0].abs().sum() == 0 and pred.grad[0, 1].abs().sum() > 0
     with pytest.raises(ValueError, match="at least 3"):
         similarity_loss(pred[:, :2], epsilon=1.0, variant="hinge", exclude=torch.tensor([0]))
+
+
+def test_horizon_weights_grow_linearly_with_mean_one() -> None:
+    torch.testing.assert_close(horizon_weights(3, "uniform"), torch.ones(3))
+    linear = horizon_weights(3, "linear")
+    torch.testing.assert_close(linear, torch.tensor([0.5, 1.0, 1.5]))  # 2k / (T + 1)
+    assert horizon_weights(20, "linear").mean().item() == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="uniform.*linear"):
+        horizon_weights(3, "quadratic")
+
+
+def test_frame_weights_move_the_similarity_to_the_far_frames() -> None:
+    # Two samples, one joint, T = 2: 1 apart at the first frame, 0 at the second. With the
+    # linear weights (2/3, 4/3) the weighted distance is 2/3 instead of 1.
+    pred = torch.zeros(1, 2, 2, 1, 3, dtype=torch.float64)
+    pred[0, 1, 0, 0, 0] = 1.0
+    weights = horizon_weights(2, "linear")
+    uniform = similarity_loss(pred, epsilon=2.0, variant="hinge")
+    linear = similarity_loss(pred, epsilon=2.0, variant="hinge", frame_weights=weights)
+    assert uniform.item() == pytest.approx((2.0 - 1.0) ** 2)
+    assert linear.item() == pytest.approx((2.0 - 2.0 / 3.0) ** 2)
+
+
+def test_sequence_similarity_is_a_hinge_on_every_pair_of_whole_sequences() -> None:
+    # Three samples, T = 2 frames, one joint, along x at 0, 1 and 3 at both frames: the
+    # sequence distances are sqrt(2) * (1, 3, 2) for the pairs (0, 1), (0, 2), (1, 2).
+    pred = torch.zeros(1, 3, 2, 1, 3, dtype=torch.float64)
+    pred[0, 1, :, 0, 0] = 1.0
+    pred[0, 2, :, 0, 0] = 3.0
+    root2 = math.sqrt(2.0)
+    loss = similarity_loss(pred, epsilon=4.0, variant="sequence")
+    expected = ((4 - root2) ** 2 + max(4 - 3 * root2, 0) ** 2 + (4 - 2 * root2) ** 2) / 3
+    assert loss.item() == pytest.approx(expected, rel=1e-6)
+    assert similarity_loss(pred, epsilon=1.0, variant="sequence").item() == pytest.approx(0.0, abs=1e-9)
+    # Leaving sample 0 out keeps the pair (1, 2) only, and sample 0 gets no gradient.
+    pred.requires_grad_(True)
+    left_out = similarity_loss(pred, epsilon=4.0, variant="sequence", exclude=torch.tensor([0]))
+    assert left_out.item() == pytest.approx((4 - 2 * root2) ** 2, rel=1e-6)
+    left_out.backward()
+    assert pred.grad[0, 0].abs().max() < 1e-9
+    assert pred.grad[0, 1, 0, 0, 0] > 0 > pred.grad[0, 2, 0, 0, 0]  # descent pushes them apart
+    with pytest.raises(ValueError, match="one epsilon"):
+        similarity_loss(pred, epsilon=torch.tensor([1.0, 2.0]), variant="sequence")

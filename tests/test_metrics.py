@@ -16,6 +16,7 @@ from dmmgan.metrics import (
     fde,
     floor_height,
     floor_offsets,
+    onset_steps,
     frame_distances,
     hip_errors,
     horizon_errors,
@@ -328,3 +329,11 @@ def test_floor_offsets_see_a_floating_or_sinking_body() -> None:
     offsets = floor_offsets(future, floor_height(observed))
     np.testing.assert_allclose(offsets, [[0.0, 0.4, 0.2]])
     np.testing.assert_allclose(implausible_share(offsets, 0.1), [2 / 3])
+
+
+def test_onset_steps_measure_the_first_predicted_step() -> None:
+    last = np.zeros((1, 4))  # one window, a 4-D pose vector
+    pred = np.zeros((1, 2, 3, 4))  # two samples, three frames
+    pred[0, 1, 0] = [0.3, 0.4, 0.0, 0.0]  # the second sample leaps 0.5 m at once
+    pred[0, :, 1:] = 5.0  # later frames do not count
+    np.testing.assert_allclose(onset_steps(pred, last), [[0.0, 0.5]])

@@ -23,7 +23,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from dmmgan.losses import SIMILARITY_VARIANTS
+from dmmgan.losses import SIMILARITY_HORIZONS, SIMILARITY_VARIANTS
 from dmmgan.methods import METHODS, MethodConfig
 from dmmgan.model import ModelConfig
 from dmmgan.protocols import Protocol
@@ -76,23 +76,26 @@ class TrainConfig:
     gradient_penalty_weight: float = 10.0
     # Random samples per history that the critic judges (all N is costly, above all for N = 50).
     critic_samples: int = 1
-    # Similarity loss: per-joint distance between the closest pair of samples, as a mean per
-    # predicted frame in metres (the threshold on the paper's sum over frames is this times
-    # T_pred); applied for the first similarity_fraction of the step budget (the paper's M
-    # steps). The paper's own formula diverges and switching the loss off lets the diversity
-    # collapse (docs/RESULTS.md), hence the hinge variant, on throughout.
+    # Similarity loss (docs/MODEL.md). "hinge" (the default): the per-joint distance between
+    # the closest pair of samples, summed over frames, against similarity_epsilon * T_pred;
+    # "sequence": every pair of non-best samples at least similarity_epsilon *
+    # sqrt(T_pred * (J - 1)) apart as whole sequences (APD's distance); "paper": the paper's own
+    # formula, which diverges. Applied for the first similarity_fraction of the step budget
+    # (the paper's M steps); switching it off lets the diversity collapse (docs/RESULTS.md),
+    # so it stays on.
     similarity_variant: str = "hinge"
     similarity_weight: float = 1.0
     similarity_epsilon: float = 0.2
     similarity_fraction: float = 1.0
-    # "joint": the threshold of each joint is epsilon times that joint's spread in the training
-    # poses over the mean spread (a hip joint, which moves little about the root, gets a small
-    # one, a wrist a large one), so a real body can meet all of them; "uniform": the paper's
-    # one epsilon for every joint, which the hips can only meet by breaking the pelvis.
+    # For "hinge" and "paper": "joint", the threshold of each joint is epsilon times that
+    # joint's spread in the training poses over the mean spread (a hip joint, which moves
+    # little about the root, gets a small one, a wrist a large one), so a real body can meet
+    # all of them; "uniform", the paper's one epsilon for every joint, which the hips can only
+    # meet by breaking the pelvis. "sequence" takes "uniform" (one threshold).
     similarity_scale: str = "joint"
-    # True: the best sample Gamma is left out of the closest-pair search, so the similarity
-    # loss spreads the other N - 1 samples and never pushes Gamma away from the truth; False:
-    # the paper's search over all N.
+    # How the future frames weigh in the similarity loss: "uniform" (the paper) or "linear"
+    # (frame k of T weighs 2k / (T + 1)), so that samples need not part at the first frame.
+    similarity_horizon: str = "uniform"
     similarity_excludes_best: bool = True
     # "metric": the best sample Gamma is chosen by the evaluation's distance (the L2 norm of
     # the whole pose vector, summed over frames) and the pose MSE terms are in metres (rescaled
@@ -114,6 +117,10 @@ class TrainConfig:
     # spread of real poses pay the squared excess (metres), times pose_prior_weight.
     pose_prior_weight: float = 8.0
     pose_prior_poses: int = 10_000
+    # Onset prior (losses.onset_loss): every sample's change of velocity at the first predicted
+    # frame beyond the 95th percentile of the true futures' pays the squared excess (metres),
+    # times onset_weight, so that no future leaps away from its history.
+    onset_weight: float = 0.0
     # Rotating each training window about the vertical axis by a random angle.
     augment_rotation: bool = False
     log_every: int = 50
@@ -135,9 +142,15 @@ class TrainConfig:
         if self.similarity_scale not in SIMILARITY_SCALES:
             raise ConfigError(f"unknown similarity_scale {self.similarity_scale!r}; valid: "
                               f"{', '.join(SIMILARITY_SCALES)}")
+        if self.similarity_horizon not in SIMILARITY_HORIZONS:
+            raise ConfigError(f"unknown similarity_horizon {self.similarity_horizon!r}; valid: "
+                              f"{', '.join(SIMILARITY_HORIZONS)}")
+        if self.similarity_variant == "sequence" and self.similarity_scale != "uniform":
+            raise ConfigError("similarity_variant 'sequence' takes one threshold for the whole "
+                              "sequence: set similarity_scale = 'uniform'")
         if self.pose_loss not in POSE_LOSSES:
             raise ConfigError(f"unknown pose_loss {self.pose_loss!r}; valid: {', '.join(POSE_LOSSES)}")
-        for name in ("multimodal_weight", "multimodal_threshold", "pose_prior_weight"):
+        for name in ("multimodal_weight", "multimodal_threshold", "pose_prior_weight", "onset_weight"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"train.{name} must be >= 0, got {getattr(self, name)}")
         for name in ("steps", "batch_size", "log_every", "validate_every", "checkpoint_every",

@@ -166,6 +166,8 @@ def evaluate(predict: PredictFn, windows: WindowSet, *, batch_size: int = 64,
     floor = metrics.floor_height(observed)  # (W,)
     floor_frames = realism_frames(protocol)
     off_floor: dict[float, list[np.ndarray]] = defaultdict(list)  # {H: [(B, N)]}
+    last_pose = pose_vectors(observed[:, -1])  # (W, D)
+    onsets: list[np.ndarray] = []  # [(B, N)]
     realism = (None if realism_reference is None else
                _PoseRealism(realism_reference, future, skeleton=_skeleton(windows), protocol=protocol))
 
@@ -201,6 +203,7 @@ def evaluate(predict: PredictFn, windows: WindowSet, *, batch_size: int = 64,
                             group_hip[members]).items():
                         per_window[name].append(np.array([value]))
                 best_counts = best_counts + metrics.best_sample_shares(pose_distances) * len(predicted)
+                onsets.append(metrics.onset_steps(pred_pose, last_pose[batch]))
                 if bones is not None:
                     per_window["limb_stretch"].append(
                         metrics.limb_stretch(predicted, reference_lengths[batch], bones))
@@ -224,6 +227,10 @@ def evaluate(predict: PredictFn, windows: WindowSet, *, batch_size: int = 64,
         cut = float(np.percentile(metrics.floor_offsets(future[:, frame], floor), IMPLAUSIBLE_PERCENTILE))
         values[f"off_floor@{seconds:g}s"] = metrics.implausible_share(np.concatenate(off_floor[seconds]), cut)
         extras["off_floor_cut"][f"{seconds:g}s"] = cut
+    # The share of samples whose first step is larger than 95% of the true futures' first steps.
+    jump_cut = float(np.percentile(metrics.onset_steps(group_pose[:, None], last_pose), IMPLAUSIBLE_PERCENTILE))
+    values["jump"] = metrics.implausible_share(np.concatenate(onsets), jump_cut)
+    extras["jump_cut"] = jump_cut
     if realism is not None:
         realism_values, realism_extras = realism.summary()
         values.update(realism_values)
@@ -339,7 +346,7 @@ def _percent(value: float) -> str:
 TABLE_COLUMNS = (*((name, name, "{:.3f}".format) for name in MAIN_METRICS),
                  ("limb_stretch", "stretch", _percent), ("implausible@1s", "impl@1s", _percent),
                  ("implausible@2s", "impl@2s", _percent), ("off_floor@2s", "floor@2s", _percent),
-                 ("effective_samples", "eff.N", "{:.2f}".format))
+                 ("jump", "jump", _percent), ("effective_samples", "eff.N", "{:.2f}".format))
 
 
 def not_applicable(report: dict[str, Any], name: str) -> bool:

@@ -14,7 +14,10 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-SIMILARITY_VARIANTS = ("paper", "hinge")
+SIMILARITY_VARIANTS = ("paper", "hinge", "sequence")
+# How the frames of a future weigh in the similarity loss: all alike (the paper), or growing
+# linearly with the horizon (frame k of T weighs 2k / (T + 1); the mean weight is 1).
+SIMILARITY_HORIZONS = ("uniform", "linear")
 
 
 def pose_distance_per_sample(pred: Tensor, target: Tensor) -> Tensor:
@@ -99,8 +102,19 @@ def multimodal_loss(pred: Tensor, futures: Tensor, valid: Tensor, *, distance: T
     return (per_future * valid).sum() / count
 
 
+def horizon_weights(frames: int, horizon: str, *, device: torch.device | None = None) -> Tensor:
+    """The similarity loss's weight of each future frame ``(T,)``, mean 1: ``"uniform"`` all 1;
+    ``"linear"`` frame ``k`` (1-based) weighs ``2k / (T + 1)``, so two futures need not part at
+    once, as a person's cannot, and may part more the farther ahead they are."""
+    if horizon not in SIMILARITY_HORIZONS:
+        raise ValueError(f"unknown similarity horizon {horizon!r}; valid: {', '.join(SIMILARITY_HORIZONS)}")
+    if horizon == "uniform":
+        return torch.ones(frames, device=device)
+    return torch.arange(1, frames + 1, device=device, dtype=torch.float32) * (2.0 / (frames + 1))
+
+
 def similarity_loss(pred_pose: Tensor, *, epsilon: float | Tensor, variant: str = "paper",
-                    exclude: Tensor | None = None) -> Tensor:
+                    exclude: Tensor | None = None, frame_weights: Tensor | None = None) -> Tensor:
     """Similarity Loss on the closest pair of samples.
 
     ``Gamma1, Gamma2 = argmin_{g1 != g2} sum_t sum_j d(pred[g1, t, j], pred[g2, t, j])``,
@@ -114,10 +128,18 @@ def similarity_loss(pred_pose: Tensor, *, epsilon: float | Tensor, variant: str 
       of the closest pair that are closer than ``epsilon``, and is zero once all are
       ``epsilon`` apart.
 
+    - ``"sequence"``: every pair of samples, not only the closest, and each pair's distance
+      is that of APD, the L2 norm of the two whole flattened sequences' difference:
+      ``L = mean_{g1 < g2} relu(epsilon - ||pred[g1] - pred[g2]||_2)^2``. The samples must
+      differ as sequences, wherever that is cheapest (the limbs, the far frames), not at every
+      joint. ``epsilon`` is one value.
+
     The pair is chosen without gradient; the loss is the mean over the batch. ``epsilon`` is
     one threshold (the paper's) or one per joint, ``(J',)``. ``exclude (B,)`` long, when given,
     leaves one sample of each item out of the pair search (the best one, so that the loss never
-    pushes it away from the truth); it needs ``N >= 3``.
+    pushes it away from the truth); it needs ``N >= 3``. ``frame_weights (T,)`` (see
+    :func:`horizon_weights`) weigh each frame's distances (for ``"sequence"``, its squared
+    distances); ``None`` is all 1.
 
     pred_pose ``(B, N, T, J', 3)`` with ``N >= 2`` -> scalar.
     """
@@ -128,15 +150,21 @@ def similarity_loss(pred_pose: Tensor, *, epsilon: float | Tensor, variant: str 
     batch, samples = pred_pose.shape[:2]
     if samples < 2:
         raise ValueError(f"similarity_loss needs at least 2 samples, got {samples}")
+    if exclude is not None and samples < 3:
+        raise ValueError(f"similarity_loss with exclude needs at least 3 samples, got {samples}")
+    if variant == "sequence":
+        return _sequence_similarity(pred_pose, epsilon=epsilon, exclude=exclude,
+                                    frame_weights=frame_weights)
+    weights = (torch.ones(pred_pose.shape[2]) if frame_weights is None
+               else frame_weights).to(device=pred_pose.device, dtype=pred_pose.dtype)
     with torch.no_grad():
         # One row of the (B, N, N) distance matrix at a time: memory O(B N T J'), not O(B N^2 T J').
         pair_distance = torch.stack(
-            [pose_distance_per_sample(pred_pose, pred_pose[:, g]) for g in range(samples)], dim=1
+            [torch.einsum("bntj,t->bn", torch.linalg.vector_norm(pred_pose - pred_pose[:, g, None], dim=-1),
+                          weights) for g in range(samples)], dim=1
         )
         pair_distance.diagonal(dim1=1, dim2=2).fill_(float("inf"))  # exclude g1 == g2
         if exclude is not None:
-            if samples < 3:
-                raise ValueError(f"similarity_loss with exclude needs at least 3 samples, got {samples}")
             items = torch.arange(batch, device=pred_pose.device)
             pair_distance[items, exclude] = float("inf")
             pair_distance[items, :, exclude] = float("inf")
@@ -144,13 +172,63 @@ def similarity_loss(pred_pose: Tensor, *, epsilon: float | Tensor, variant: str 
     rows = torch.arange(batch, device=pred_pose.device)
     first = pred_pose[rows, closest // samples]  # (B, T, J', 3)
     second = pred_pose[rows, closest % samples]
-    dist_joints = torch.linalg.vector_norm(first - second, dim=-1).sum(dim=1)  # (B, J')
+    dist_joints = torch.einsum("btj,t->bj", torch.linalg.vector_norm(first - second, dim=-1), weights)
     if variant == "paper":
         penalised = torch.where(dist_joints < epsilon, torch.zeros_like(dist_joints), dist_joints)
         per_item = -penalised.pow(2).mean(dim=1)
     else:
         per_item = F.relu(epsilon - dist_joints).pow(2).mean(dim=1)
     return per_item.mean()
+
+
+def onset_accelerations(first: Tensor, last: Tensor, previous: Tensor) -> Tensor:
+    """The change of velocity where the future begins, ``||x_1 - 2 x_0 + x_-1||_2``.
+
+    first ``(..., D)`` the first predicted pose vector, last and previous ``(..., D)`` the last
+    two observed ones (broadcast against ``first``), in metres -> ``(...)``."""
+    return torch.linalg.vector_norm(first - 2 * last + previous, dim=-1)
+
+
+def onset_loss(first: Tensor, last: Tensor, previous: Tensor, *, margin: float) -> Tensor:
+    """Onset prior: every sample must continue its history's motion at the first frame.
+
+    ``L = mean relu(||x_1 - 2 x_0 + x_-1|| - margin)^2`` over items and samples, with
+    ``margin`` the 95th percentile of the same change for true futures: real onsets cost
+    nothing, a leap away from the history is pulled back. first ``(B, N, D)``, last and
+    previous ``(B, D)``, metres -> scalar."""
+    change = onset_accelerations(first, last[:, None], previous[:, None])  # (B, N)
+    return F.relu(change - margin).pow(2).mean()
+
+
+def _sequence_similarity(pred_pose: Tensor, *, epsilon: float | Tensor, exclude: Tensor | None,
+                         frame_weights: Tensor | None) -> Tensor:
+    """:func:`similarity_loss`'s ``"sequence"`` variant. pred_pose ``(B, N, T, J', 3)`` -> scalar."""
+    if isinstance(epsilon, Tensor) and epsilon.numel() != 1:
+        raise ValueError("the sequence similarity takes one epsilon, not one per joint")
+    batch, samples, frames = pred_pose.shape[:3]
+    flat = pred_pose.reshape(batch, samples, frames, -1)
+    if frame_weights is not None:
+        flat = flat * frame_weights.to(device=flat.device, dtype=flat.dtype).sqrt()[:, None]
+    distance = _pairwise_distances(flat.reshape(batch, samples, -1))  # (B, N, N)
+    keep = torch.ones(batch, samples, samples, dtype=torch.bool, device=pred_pose.device).triu(1)
+    if exclude is not None:
+        items = torch.arange(batch, device=pred_pose.device)
+        keep[items, exclude] = False
+        keep[items, :, exclude] = False
+    hinge = F.relu(epsilon - distance).pow(2)
+    return (hinge * keep).sum(dim=(1, 2)).div(keep.sum(dim=(1, 2))).mean()
+
+
+def _pairwise_distances(flat: Tensor) -> Tensor:
+    """L2 distances between every two rows, ``(B, K, F)`` -> ``(B, K, K)``, differentiable.
+
+    From the Gram matrix (memory O(B K^2), not O(B K^2 F)), centred on the mean row to keep
+    the rounding small; clamped before the square root, whose gradient is infinite at 0
+    (coinciding rows)."""
+    flat = flat - flat.mean(dim=1, keepdim=True)
+    squared_norm = flat.pow(2).sum(-1)  # (B, K)
+    squared = squared_norm[:, :, None] + squared_norm[:, None, :] - 2 * flat @ flat.transpose(1, 2)
+    return squared.clamp_min(1e-8).sqrt()
 
 
 def bone_length_loss(
@@ -250,13 +328,6 @@ def diversity_energy(samples: Tensor, *, scale: float) -> Tensor:
         raise ValueError(f"diversity_energy needs at least 2 samples, got {count}")
     if scale <= 0:
         raise ValueError(f"diversity_energy needs scale > 0, got {scale}")
-    flat = samples.reshape(batch, count, -1)
-    # Squared distances from the Gram matrix (memory O(B K^2), not O(B K^2 T D)), centred on
-    # the mean sample to keep the rounding small; clamped before the square root, whose
-    # gradient is infinite at 0 (coinciding samples).
-    flat = flat - flat.mean(dim=1, keepdim=True)
-    squared_norm = flat.pow(2).sum(-1)  # (B, K)
-    squared = squared_norm[:, :, None] + squared_norm[:, None, :] - 2 * flat @ flat.transpose(1, 2)
     rows, cols = torch.triu_indices(count, count, offset=1, device=samples.device)
-    distance = squared[:, rows, cols].clamp_min(1e-8).sqrt()  # (B, K (K - 1) / 2)
+    distance = _pairwise_distances(samples.reshape(batch, count, -1))[:, rows, cols]  # (B, K (K-1)/2)
     return torch.exp(-distance / scale).mean()

@@ -223,6 +223,15 @@ def implausible_share(distances: np.ndarray, cut: float) -> np.ndarray:
     return (distances > cut).mean(-1)
 
 
+def onset_steps(pred_pose: np.ndarray, last_pose: np.ndarray) -> np.ndarray:
+    """The first predicted step ``(W, N)``: the L2 distance between each sample's first
+    predicted pose vector and the last observed one, in metres. A person's pose moves
+    smoothly; a future that starts with a leap is not a continuation of its history.
+
+    pred_pose ``(W, N, T, D)``, last_pose ``(W, D)``."""
+    return _norm(pred_pose[:, :, 0] - last_pose[:, None])
+
+
 def floor_height(observed: np.ndarray) -> np.ndarray:
     """The floor of each window ``(W,)``: the median over the observed frames
     ``observed (W, T_obs, J, 3)`` (z up) of the lowest joint's height."""

@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from dmmgan import metrics
+
 
 @dataclass(frozen=True)
 class Skeleton:
@@ -64,8 +66,7 @@ class Skeleton:
 
     def bone_lengths(self, joints: np.ndarray) -> np.ndarray:
         """Bone lengths ``(..., J - 1)`` of global or hip-relative joints ``(..., J, 3)``."""
-        children, parents = np.array(self.bones).T
-        return np.linalg.norm(joints[..., children, :] - joints[..., parents, :], axis=-1)
+        return metrics.bone_lengths(np.asarray(joints), self.bones)
 
     def to_dict(self) -> dict[str, Any]:
         return {

@@ -57,7 +57,7 @@ from dmmgan.multimodal import MultimodalPool
 from dmmgan.pose_prior import PosePrior
 from dmmgan.predict import Predictor, encode_history
 from dmmgan.protocols import Protocol
-from dmmgan.representation import Normalizer
+from dmmgan.representation import Normalizer, pose_vectors
 from dmmgan.windows import WindowSet, make_windows
 
 # Windows used to fit the normalisation statistics (a seeded random subset).
@@ -151,6 +151,8 @@ class Trainer:
                 count=cfg.multimodal_futures, seed=cfg.seed).to(self.device)
         if dmmgan and cfg.pose_prior_weight > 0:
             self.prior = PosePrior.build(self.train_windows, size=cfg.pose_prior_poses).to(self.device)
+        self.onset_margin = (onset_margin(self.train_windows, seed=cfg.seed)
+                             if dmmgan and cfg.onset_weight > 0 else None)
 
 
 def _networks(config: RunConfig, device: torch.device) -> tuple[
@@ -395,20 +397,42 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
             every = max(metres.shape[2] // 4, 1)  # four evenly spaced frames, the last one included
             terms["prior"] = trainer.prior.loss(metres[:, :, every - 1::every])
             factors["prior"] = cfg.pose_prior_weight
+        if trainer.onset_margin is not None:
+            observed = batch["observed_pose"][:, -2:] * stats["pose_std"] + stats["pose_mean"]  # (B, 2, P)
+            terms["onset"] = losses.onset_loss(metres[:, :, 0], observed[:, 1], observed[:, 0],
+                                               margin=trainer.onset_margin)
+            factors["onset"] = cfg.onset_weight
         if cfg.uses_similarity and trainer.state.step < cfg.similarity_fraction * cfg.steps:
             terms["similarity"] = losses.similarity_loss(
                 metres.unflatten(-1, (-1, 3)), epsilon=similarity_thresholds(trainer),
-                variant=cfg.similarity_variant, exclude=best if cfg.similarity_excludes_best else None)
+                variant=cfg.similarity_variant, exclude=best if cfg.similarity_excludes_best else None,
+                frame_weights=losses.horizon_weights(metres.shape[2], cfg.similarity_horizon,
+                                                     device=metres.device))
             factors["similarity"] = cfg.similarity_weight
         terms = {key: value.float() for key, value in terms.items()}
     values = _update(trainer, "generator", terms, factors, trainer.state.step / cfg.steps)
     return {**values, "critic": critic_loss.item(), "penalty": penalty.item()}
 
 
+def onset_margin(windows: WindowSet, *, seed: int, size: int = 20_000) -> float:
+    """The 95th percentile of the true futures' change of velocity at their first frame
+    (:func:`dmmgan.losses.onset_accelerations`, metres), over up to ``size`` random windows."""
+    chosen = np.random.default_rng(seed).permutation(len(windows))[:size]
+    t_obs = windows.protocol.observed_frames
+    poses = torch.from_numpy(pose_vectors(windows.gather(np.sort(chosen))[:, t_obs - 2:t_obs + 1]))
+    change = losses.onset_accelerations(poses[:, 2], poses[:, 1], poses[:, 0])
+    return float(np.percentile(change.numpy(), 95))
+
+
 def similarity_thresholds(trainer: Trainer) -> float | torch.Tensor:
     """The similarity loss's epsilon on the paper's sum over frames: one value, or one per joint
-    ``(J - 1,)`` scaled by each joint's spread in the training poses (``similarity_scale``)."""
+    ``(J - 1,)`` scaled by each joint's spread in the training poses (``similarity_scale``).
+    For the ``"sequence"`` variant, the whole-sequence distance of two futures whose every
+    joint is ``similarity_epsilon`` apart at every frame: ``epsilon * sqrt(T_pred * (J - 1))``."""
     cfg = trainer.config.train
+    if cfg.similarity_variant == "sequence":
+        joints = trainer.predictor.stats["pose_std"].numel() // 3
+        return cfg.similarity_epsilon * (trainer.protocol.predicted_frames * joints) ** 0.5
     epsilon = cfg.similarity_epsilon * trainer.protocol.predicted_frames
     if cfg.similarity_scale == "uniform":
         return epsilon
