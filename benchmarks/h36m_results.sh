@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces docs/RESULTS.md: trains its rows two at a time (one thread each, as measured),
-# then evaluates every row once on the test split. The session-3 rows (plausible futures) and
-# session 4's dlow-protocol rows come first; the rows of sessions 1 and 2 were measured with the code of commit abd005c, whose
+# then evaluates every row once on the test split. Session 5's rows, then the session-3 rows
+# (plausible futures) and session 4's dlow-protocol rows come first; the rows of sessions 1 and 2 were measured with the code of commit abd005c, whose
 # defaults differ (check it out to reproduce them exactly).
 #   benchmarks/h36m_results.sh path/to/h36m_17j_50hz.npz [runs-folder]
 set -euo pipefail
@@ -24,6 +24,15 @@ train_together() {  # protocol:variant:config:out ... (variant "-": the config's
 }
 
 mkdir -p "$runs/results"
+# Session 5: the default DMMGAN (onset prior) beside the 10 FPS DMMGAN with the whole-sequence
+# similarity for the dlow protocol; then the whole-sequence option under the dmmgan protocol.
+train_together dmmgan:-:h36m-dmmgan-v5:h36m-dmmgan-v5 dlow-10fps:-:h36m-dlow10-dmmgan-sequence:h36m-dlow10-dmmgan-sequence
+train_together dmmgan:-:h36m-ab-sequence-ramp:h36m-dmmgan-sequence
+for name in h36m-dmmgan-v5 h36m-dmmgan-sequence; do
+    $dmmgan evaluate --checkpoint "$runs/$name/best.pt" --data "$data" --json "$runs/results/$name.json"
+done
+$dmmgan evaluate --checkpoint "$runs/h36m-dlow10-dmmgan-sequence/best.pt" --data "$data" --protocol dlow \
+    --json "$runs/results/dlow-h36m-dlow10-dmmgan-sequence.json"
 # Session 3: the headline DMMGAN and its MMGAN ablation, then the two retrained baselines.
 train_together dmmgan:-:h36m-dmmgan-v3:h36m-dmmgan-v3 dmmgan:-:h36m-mmgan-v3:h36m-mmgan-v3
 train_together dmmgan:-:h36m-dlow-adapted:h36m-dlow-adapted dmmgan:-:h36m-stpotr:h36m-stpotr

@@ -120,7 +120,7 @@ class TrainConfig:
     # Onset prior (losses.onset_loss): every sample's change of velocity at the first predicted
     # frame beyond the 95th percentile of the true futures' pays the squared excess (metres),
     # times onset_weight, so that no future leaps away from its history.
-    onset_weight: float = 0.0
+    onset_weight: float = 8.0
     # Rotating each training window about the vertical axis by a random angle.
     augment_rotation: bool = False
     log_every: int = 50
