@@ -96,6 +96,9 @@ class TrainConfig:
     # How the future frames weigh in the similarity loss: "uniform" (the paper) or "linear"
     # (frame k of T weighs 2k / (T + 1)), so that samples need not part at the first frame.
     similarity_horizon: str = "uniform"
+    # True: the best sample Gamma is left out of the pair search, so the similarity loss
+    # spreads the other N - 1 samples and never pushes Gamma away from the truth; False: the
+    # paper's search over all N.
     similarity_excludes_best: bool = True
     # "metric": the best sample Gamma is chosen by the evaluation's distance (the L2 norm of
     # the whole pose vector, summed over frames) and the pose MSE terms are in metres (rescaled

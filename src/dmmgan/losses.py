@@ -115,7 +115,8 @@ def horizon_weights(frames: int, horizon: str, *, device: torch.device | None = 
 
 def similarity_loss(pred_pose: Tensor, *, epsilon: float | Tensor, variant: str = "paper",
                     exclude: Tensor | None = None, frame_weights: Tensor | None = None) -> Tensor:
-    """Similarity Loss on the closest pair of samples.
+    """Similarity Loss: on the closest pair of samples (the paper's, ``"paper"`` and
+    ``"hinge"``) or on every pair (``"sequence"``).
 
     ``Gamma1, Gamma2 = argmin_{g1 != g2} sum_t sum_j d(pred[g1, t, j], pred[g2, t, j])``,
     ``distJoints_j = sum_t d(pred[Gamma1, t, j], pred[Gamma2, t, j])``; then per item
