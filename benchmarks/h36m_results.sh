@@ -28,7 +28,9 @@ mkdir -p "$runs/results"
 # similarity for the dlow protocol; then the whole-sequence option under the dmmgan protocol.
 train_together dmmgan:-:h36m-dmmgan-v5:h36m-dmmgan-v5 dlow-10fps:-:h36m-dlow10-dmmgan-sequence:h36m-dlow10-dmmgan-sequence
 train_together dmmgan:-:h36m-ab-sequence-ramp:h36m-dmmgan-sequence
-for name in h36m-dmmgan-v5 h36m-dmmgan-sequence; do
+$dmmgan train --nproc 2 --data "$data" --config "$configs/h36m-dmmgan-v5-2proc.toml" \
+    --out "$runs/h36m-dmmgan-v5-2proc" > "$runs/h36m-dmmgan-v5-2proc.log" 2>&1
+for name in h36m-dmmgan-v5 h36m-dmmgan-sequence h36m-dmmgan-v5-2proc; do
     $dmmgan evaluate --checkpoint "$runs/$name/best.pt" --data "$data" --json "$runs/results/$name.json"
 done
 $dmmgan evaluate --checkpoint "$runs/h36m-dlow10-dmmgan-sequence/best.pt" --data "$data" --protocol dlow \
