@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Reproduces docs/RESULTS.md: trains its rows two at a time (one thread each, as measured),
-# then evaluates every row once on the test split. Session 5's rows, then the session-3 rows
+# Reproduces docs/RESULTS.md: trains its rows two at a time (one thread each, as measured) or
+# one at a time on both cores (`--nproc 2`), then evaluates every row once on the test split.
+# Session 6's rows, then session 5's, then the session-3 rows
 # (plausible futures) and session 4's dlow-protocol rows come first; the rows of sessions 1 and 2 were measured with the code of commit abd005c, whose
 # defaults differ (check it out to reproduce them exactly).
 #   benchmarks/h36m_results.sh path/to/h36m_17j_50hz.npz [runs-folder]
@@ -23,7 +24,21 @@ train_together() {  # protocol:variant:config:out ... (variant "-": the config's
     wait "${pids[@]}"
 }
 
+train_both() {  # protocol config out: one run, two gloo processes of one thread each
+    local resume=(--protocol "$1" --config "$configs/$2.toml")
+    [ -f "$runs/$3/last.pt" ] && resume=(--resume)  # continue a killed run (same --nproc)
+    $dmmgan train --nproc 2 --data "$data" "${resume[@]}" --out "$runs/$3" > "$runs/$3.log" 2>&1
+}
+
 mkdir -p "$runs/results"
+# Session 6: the default DMMGAN on both cores for the headline's whole 60 minutes, then the
+# 10 FPS DMMGAN for the dlow protocol on both cores.
+train_both dmmgan h36m-dmmgan-v6-2proc h36m-dmmgan-v6-2proc
+$dmmgan evaluate --checkpoint "$runs/h36m-dmmgan-v6-2proc/best.pt" --data "$data" \
+    --json "$runs/results/h36m-dmmgan-v6-2proc.json"
+train_both dlow-10fps h36m-dlow10-dmmgan-2proc h36m-dlow10-dmmgan-2proc
+$dmmgan evaluate --checkpoint "$runs/h36m-dlow10-dmmgan-2proc/best.pt" --data "$data" --protocol dlow \
+    --json "$runs/results/dlow-h36m-dlow10-dmmgan-2proc.json"
 # Session 5: the default DMMGAN (onset prior) beside the 10 FPS DMMGAN with the whole-sequence
 # similarity for the dlow protocol; then the whole-sequence option under the dmmgan protocol.
 train_together dmmgan:-:h36m-dmmgan-v5:h36m-dmmgan-v5 dlow-10fps:-:h36m-dlow10-dmmgan-sequence:h36m-dlow10-dmmgan-sequence

@@ -1,7 +1,7 @@
 """How fast is one prediction? Prints a JSON report of CPU latencies and throughputs.
 
     python benchmarks/latency.py [--checkpoint runs/demo/best.pt] [--baseline ../main/src]
-                                 [--repeats 200] [--rounds 5] [--no-busy]
+                                 [--repeats 200] [--rounds 5] [--no-busy] [--no-throughput]
 
 Every figure is measured in a worker process started for the code under test (this checkout's
 ``src``), and, with ``--baseline``, in a second worker for other code (another checkout's
@@ -301,6 +301,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seconds", type=float, default=4.0,
                         help="the most a worker's turn at one figure takes (at least 3 calls)")
     parser.add_argument("--no-busy", action="store_true", help="skip the busy-core latencies")
+    parser.add_argument("--no-throughput", action="store_true", help="skip the batched throughputs")
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker:
@@ -329,9 +330,11 @@ def main(argv: list[str] | None = None) -> None:
             with BusyCore():
                 busy = compare(workers, ["predictor_default", "predictor_1_thread"],
                                args.repeats, args.rounds, as_latency, args.seconds)
-        throughput = compare(workers, [f"batch_{size}" for size in BATCHES],
-                             max(args.rounds, args.repeats // 20), args.rounds, as_throughput,
-                             args.seconds)
+        throughput = None
+        if not args.no_throughput:
+            throughput = compare(workers, [f"batch_{size}" for size in BATCHES],
+                                 max(args.rounds, args.repeats // 20), args.rounds, as_throughput,
+                                 args.seconds)
     finally:
         for worker in workers.values():
             worker.close()

@@ -291,3 +291,21 @@ def test_projected_rollouts_keep_the_observed_bone_lengths(skeleton_15) -> None:
     torch.testing.assert_close(forced_lengths, observed_lengths[:, None].expand_as(forced_lengths))
     # Free poses (the paper's) are not projected.
     assert DMMGAN(dataclasses.replace(config, bone_lengths="free")).pose_module.projection is None
+
+
+@pytest.mark.parametrize("masked", [False, True])
+def test_the_eval_encoder_equals_torchs_transformer_layers(masked: bool) -> None:
+    # In eval mode SequenceEncoder runs its layers' weights through encoder_layer, without
+    # nn.TransformerEncoderLayer's per-call checks; it must compute what the layers compute.
+    from dmmgan.model import SequenceEncoder
+
+    encoder = SequenceEncoder(in_dim=6, d_model=16, max_len=7, num_layers=2, num_heads=4,
+                              feedforward_dim=32, dropout=0.1).eval()
+    x = torch.randn(3, 7, 6)
+    mask = torch.rand(7, 7) < 0.3 if masked else None
+    if mask is not None:
+        mask.fill_diagonal_(False)  # every token may attend to itself
+    with torch.no_grad():
+        expected = encoder.encoder(encoder.position(encoder.embed(x)), mask=mask)
+        torch.testing.assert_close(encoder(x, mask=mask), expected, atol=1e-5, rtol=1e-5)
+    assert (encoder(x, mask=mask) - encoder.train()(x, mask=mask)).abs().max() > 1e-3  # dropout

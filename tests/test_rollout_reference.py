@@ -4,10 +4,14 @@ The reference below is the roll-out written the straightforward way (one ``nn.GR
 per step on the concatenated input, the head, then the bone projection as directions times
 lengths through the chain, with einsums): what the model computed before its roll-outs were
 restructured for speed. A speed-up must not change the predictions: the same weights give
-the same futures to within 1e-5 m.
+the same futures to within 1e-5 m. The reference runs in float64, on a float64 copy of the
+model: float32 roundings grow along a 20-step roll-out, and two float32 versions that round
+differently can each be within the tolerance of the exact futures and not of each other.
 """
 
 from __future__ import annotations
+
+import copy
 
 import numpy as np
 import pytest
@@ -30,7 +34,7 @@ SIZES = dict(d_model=32, num_heads=2, num_layers=1, feedforward_dim=64, prior_di
 def reference_projection(pose, lengths, parents, mean, std):
     """Normalised ``pose (M, P)`` -> the normalised body with bone lengths ``lengths (M, J-1)``."""
     count = len(parents) - 1
-    difference = torch.eye(count)
+    difference = torch.eye(count, dtype=pose.dtype)
     for child, parent in enumerate(parents[1:]):
         if parent > 0:
             difference[child, parent - 1] = -1.0
@@ -43,7 +47,7 @@ def reference_projection(pose, lengths, parents, mean, std):
 
 def reference_lengths(observed_pose, parents, mean, std):
     """Normalised ``(B, T_obs, P)`` -> the mean bone lengths ``(B, J-1)``, metres."""
-    joints = torch.cat([torch.zeros(*observed_pose.shape[:2], 1, 3),
+    joints = torch.cat([observed_pose.new_zeros(*observed_pose.shape[:2], 1, 3),
                         (observed_pose * std + mean).unflatten(-1, (-1, 3))], dim=2)
     bones = torch.stack([joints[:, :, child] - joints[:, :, parent]
                          for child, parent in enumerate(parents) if parent >= 0], dim=2)
@@ -119,6 +123,15 @@ def random_stats(config: ModelConfig, generator: torch.Generator) -> dict[str, t
             "hip_mean": torch.zeros(3), "hip_std": torch.tensor([0.3, 0.3, 0.05])}
 
 
+def in_float64(model: DMMGAN, stats: dict[str, torch.Tensor]
+               ) -> tuple[DMMGAN, dict[str, torch.Tensor]]:
+    """A float64 copy of ``model`` and of the statistics, the copy told the statistics."""
+    exact_stats = {name: value.double() for name, value in stats.items()}
+    exact = copy.deepcopy(model).double()
+    exact.use_statistics(exact_stats)
+    return exact, exact_stats
+
+
 CONFIGS = {
     "paper-sizes-17-joints": dict(),
     "free-poses": dict(bone_lengths="free"),
@@ -143,12 +156,13 @@ def test_the_rollouts_match_the_step_by_step_reference(overrides: dict) -> None:
     observed_hip = torch.randn(3, config.observed_frames, 3, generator=generator)
     with torch.inference_mode():
         pose, hip = model(observed_pose, observed_hip)
-        ref_pose, ref_hip = reference_forward(model, observed_pose, observed_hip, stats)
-        origin = torch.zeros(3, 3)
-        joints = decode_future(pose, hip, origin, stats)  # (B, N, T, J, 3) metres
-        expected = decode_future(ref_pose, ref_hip, origin, stats)
+        joints = decode_future(pose, hip, torch.zeros(3, 3), stats)  # (B, N, T, J, 3) metres
+        exact, exact_stats = in_float64(model, stats)
+        ref_pose, ref_hip = reference_forward(exact, observed_pose.double(), observed_hip.double(),
+                                              exact_stats)
+        expected = decode_future(ref_pose, ref_hip, torch.zeros(3, 3, dtype=torch.float64), exact_stats)
     assert joints.shape == (3, 4, config.predicted_frames, 17, 3)
-    error = (joints - expected).abs().max().item()
+    error = (joints.double() - expected).abs().max().item()
     assert error < TOLERANCE_METRES, f"fast roll-out differs from the reference by {error:.2e} m"
 
 

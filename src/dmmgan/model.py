@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import torch
 from torch import Tensor, nn
+from torch.nn import functional as F
 from torch.nn.attention import SDPBackend, sdpa_kernel
 
 
@@ -195,7 +196,33 @@ class SequenceEncoder(nn.Module):
         h = self.position(self.embed(x), positions)
         if offset is not None:
             h = h + offset
-        return self.encoder(h, mask=mask)
+        if self.training:
+            return self.encoder(h, mask=mask)
+        for layer in self.encoder.layers:
+            h = encoder_layer(layer, h, mask)
+        norm = self.encoder.norm
+        return F.layer_norm(h, norm.normalized_shape, norm.weight, norm.bias, norm.eps)
+
+
+def encoder_layer(layer: nn.TransformerEncoderLayer, x: Tensor, mask: Tensor | None) -> Tensor:
+    """``layer(x, mask)`` for a pre-norm ReLU layer in eval mode (no dropout), from its weights:
+    ``x (B, T, d) -> (B, T, d)``, ``mask (T, T)`` bool, True: may not attend. The same function
+    without the checks that ``nn.TransformerEncoderLayer`` runs in Python on every call to choose
+    its fast path: about 0.05 ms a layer at batch 1 (measured), 0.3 ms over the six layers of
+    one DMMGAN prediction."""
+    attention = layer.self_attn
+    batch, length, width = x.shape
+    heads = attention.num_heads
+    h = F.layer_norm(x, layer.norm1.normalized_shape, layer.norm1.weight, layer.norm1.bias, layer.norm1.eps)
+    query, key, value = F.linear(h, attention.in_proj_weight, attention.in_proj_bias).view(
+        batch, length, 3, heads, width // heads).permute(2, 0, 3, 1, 4)  # each (B, heads, T, d / heads)
+    mixed = F.scaled_dot_product_attention(query, key, value,
+                                           attn_mask=None if mask is None else ~mask)
+    x = x + F.linear(mixed.transpose(1, 2).reshape(batch, length, width),
+                     attention.out_proj.weight, attention.out_proj.bias)
+    h = F.layer_norm(x, layer.norm2.normalized_shape, layer.norm2.weight, layer.norm2.bias, layer.norm2.eps)
+    return x + F.linear(F.relu(F.linear(h, layer.linear1.weight, layer.linear1.bias)),
+                        layer.linear2.weight, layer.linear2.bias)
 
 
 class BodyProjection(nn.Module):
@@ -227,8 +254,9 @@ class BodyProjection(nn.Module):
         self.register_buffer("to_joints", torch.kron(torch.linalg.inv(difference).contiguous(), eye).t().contiguous(),
                              persistent=False)  # (P, P)
         # Sums each bone's 3 coordinates: (M, P) @ (P, J-1), and back: (M, J-1) @ (J-1, P).
-        self.register_buffer("per_bone", torch.kron(torch.eye(count), torch.ones(3, 1)),
-                             persistent=False)  # (P, J-1)
+        per_bone = torch.kron(torch.eye(count), torch.ones(3, 1))
+        self.register_buffer("per_bone", per_bone, persistent=False)  # (P, J-1)
+        self.register_buffer("per_coordinate", per_bone.t().contiguous(), persistent=False)  # (J-1, P)
         self.register_buffer("mean", torch.zeros(count * 3), persistent=False)  # (P,)
         self.register_buffer("std", torch.ones(count * 3), persistent=False)  # (P,)
 
@@ -245,36 +273,29 @@ class BodyProjection(nn.Module):
         """Normalised observed ``pose (B, T_obs, P)`` -> mean bone lengths ``(B, J-1)``, metres."""
         return torch.linalg.vector_norm(self.bones(pose), dim=-1).mean(dim=1)
 
-    def forward(self, pose: Tensor, lengths: Tensor) -> Tensor:
-        """Normalised ``pose (M, P)``, ``lengths (M, J-1)`` -> normalised ``(M, P)``."""
-        bones = (pose * self.std + self.mean) @ self.to_bones  # (M, P), metres
+    def factors(self) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """The two affine maps of :meth:`forward`, with the normalisation folded in: normalised
+        pose -> bones in metres, ``(P, P)`` and ``(P,)``, and bones -> normalised pose, the
+        same. A roll-out computes them once and passes them to every step."""
+        return (self.std[:, None] * self.to_bones, self.mean @ self.to_bones,
+                self.to_joints / self.std, -self.mean / self.std)
+
+    def forward(self, pose: Tensor, lengths: Tensor,
+                factors: tuple[Tensor, Tensor, Tensor, Tensor] | None = None) -> Tensor:
+        """Normalised ``pose (M, P)``, ``lengths (M, J-1)`` -> normalised ``(M, P)``;
+        ``factors``: :meth:`factors`, computed here when not given."""
+        to_bones, bone_offset, to_joints, joint_offset = self.factors() if factors is None else factors
+        bones = torch.addmm(bone_offset, pose, to_bones)  # (M, P), metres
         # Flat rows throughout, no (M, J-1, 3) views: fewer operations a roll-out step.
-        scale = lengths / torch.sqrt((bones * bones) @ self.per_bone).clamp_min(1e-6)  # (M, J-1)
-        joints = (bones * (scale @ self.per_bone.t())) @ self.to_joints
-        return (joints - self.mean) / self.std
-
-
-def gru_update(input_gates: Tensor, hidden_gates: Tensor, h: Tensor, size: int) -> Tensor:
-    """One step of an ``nn.GRUCell`` of ``size`` hidden units from its two gate
-    pre-activations: ``input_gates = W_ih x + b_ih`` and ``hidden_gates = W_hh h + b_hh``, each
-    ``(M, 3H)`` in the cell's order ``(r, z, n)``; ``h (M, H)`` -> the next ``h (M, H)``.
-    Taking the pre-activations lets a roll-out compute the parts of them that do not change
-    from step to step only once. (``size`` is an int, not read from ``h``, so that an exported
-    graph holds constants, not shape computations.)"""
-    input_reset_update, input_new = input_gates.split([2 * size, size], dim=1)
-    hidden_reset_update, hidden_new = hidden_gates.split([2 * size, size], dim=1)
-    reset, update = torch.sigmoid(input_reset_update + hidden_reset_update).split([size, size], dim=1)
-    candidate = torch.tanh(torch.addcmul(input_new, reset, hidden_new))
-    # (1 - z) n + z h; torch.lerp is one operation less in eager mode, but nine in ONNX.
-    return torch.addcmul(candidate, update, h - candidate)
+        scale = lengths * ((bones * bones) @ self.per_bone).clamp_min(1e-12).rsqrt()  # (M, J-1)
+        return torch.addmm(joint_offset, bones * (scale @ self.per_coordinate), to_joints)
 
 
 class PoseGenerator(nn.Module):
     """One GRU generator: rolls out future poses from a prior, predicting per-frame residuals.
 
     Each step is ``h = GRUCell([previous, prior], h)``, ``previous = project(previous +
-    head(h))``. The roll-out computes the prior's share of the input gates once, and one
-    product of ``h`` a step gives both the next step's hidden gates and the head's residual.
+    head(h))``.
     """
 
     def __init__(self, *, pose_dim: int, prior_dim: int, hidden: int) -> None:
@@ -303,24 +324,22 @@ class PoseGenerator(nn.Module):
         before it is output and fed back. Returns ``(M, steps, P)``.
         """
         cell, pose_dim = self.cell, self.head.out_features
-        gates = 3 * cell.hidden_size
+        # Each step is one torch.gru_cell (a single call, where the same GRU written as
+        # products and gates is a dozen from Python). The prior's share of the input gates
+        # does not change from step to step: it is computed once and passed as the input bias.
         pose_weight, prior_weight = cell.weight_ih.split([pose_dim, cell.input_size - pose_dim], dim=1)
-        pose_weight = pose_weight.t().contiguous()  # (P, 3H)
+        pose_weight = pose_weight.contiguous()  # (3H, P)
         prior_gates = torch.addmm(cell.bias_ih, prior, prior_weight.t())  # (M, 3H), every step
-        hidden_weight = torch.cat([cell.weight_hh.t(), self.head.weight.t()], 1).contiguous()  # (H, 3H + P)
-        hidden_offset = torch.cat([cell.bias_hh, self.head.bias])  # (3H + P,)
+        head_weight = self.head.weight.t().contiguous()  # (H, P)
+        factors = None if projection is None else projection.factors()
         h = torch.tanh(self.init_hidden(prior))  # (M, H)
-        hidden_gates = torch.addmm(cell.bias_hh, h, cell.weight_hh.t())  # (M, 3H)
         previous = last_pose  # (M, P)
         outputs = []
         for t in range(steps):
-            input_gates = torch.addmm(prior_gates, previous, pose_weight)  # (M, 3H)
-            h = gru_update(input_gates, hidden_gates, h, cell.hidden_size)
-            hidden_gates, residual = torch.addmm(hidden_offset, h, hidden_weight).split(
-                [gates, pose_dim], dim=1)  # (M, 3H), (M, P)
-            previous = previous + residual  # next = previous + delta
+            h = torch.gru_cell(previous, h, pose_weight, cell.weight_hh, prior_gates, cell.bias_hh)
+            previous = previous + torch.addmm(self.head.bias, h, head_weight)  # previous + delta
             if projection is not None:
-                previous = projection(previous, lengths)
+                previous = projection(previous, lengths, factors)
             outputs.append(previous)
             if feed_teacher is not None and t + 1 < steps:
                 previous = torch.where(feed_teacher[:, t, None], teacher[:, t], previous)
@@ -497,24 +516,19 @@ class HipModule(nn.Module):
             frames = self.step_embedding.expand(batch, -1, -1)  # (B, T_pred, sigma)
         h = torch.tanh(self.init_hidden(history))
         # The GRU reads concat(l_P,t, l_H, previous hip). All but the previous hip are known
-        # before the loop: their share of the input gates is one product over all steps.
+        # before the loop: their share of the input gates is one product over all steps,
+        # passed to each step's torch.gru_cell as its input bias.
         cell = self.cell
-        gates = 3 * cell.hidden_size
         frame_weight, history_weight, hip_weight = cell.weight_ih.split([sigma, sigma, 3], dim=1)
-        step_gates = (frames @ frame_weight.t()
-                      + torch.addmm(cell.bias_ih, history, history_weight.t())[:, None])  # (M, T_pred, 3H)
-        hip_weight = hip_weight.t().contiguous()  # (3, 3H)
-        # One product of h a step gives the next step's hidden gates and the head's residual.
-        hidden_weight = torch.cat([cell.weight_hh.t(), self.head.weight.t()], 1).contiguous()  # (H, 3H + 3)
-        hidden_offset = torch.cat([cell.bias_hh, self.head.bias])  # (3H + 3,)
-        hidden_gates = torch.addmm(cell.bias_hh, h, cell.weight_hh.t())  # (M, 3H)
+        step_gates = (frames.transpose(0, 1) @ frame_weight.t()
+                      + torch.addmm(cell.bias_ih, history, history_weight.t()))  # (T_pred, M, 3H)
+        hip_weight = hip_weight.contiguous()  # (3H, 3)
+        head_weight = self.head.weight.t().contiguous()  # (H, 3)
         previous = last_hip
         outputs = []
         for t in range(cfg.predicted_frames):
-            h = gru_update(torch.addmm(step_gates[:, t], previous, hip_weight), hidden_gates, h,
-                           cell.hidden_size)
-            hidden_gates, residual = torch.addmm(hidden_offset, h, hidden_weight).split([gates, 3], dim=1)
-            previous = previous + residual  # (M, 3)
+            h = torch.gru_cell(previous, h, hip_weight, cell.weight_hh, step_gates[t], cell.bias_hh)
+            previous = previous + torch.addmm(self.head.bias, h, head_weight)  # (M, 3)
             outputs.append(previous)
         hip = torch.stack(outputs, dim=1)  # (B * K or B, T_pred, 3)
         if cfg.use_pose_for_hip:
