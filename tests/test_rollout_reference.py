@@ -163,7 +163,12 @@ def test_the_rollouts_match_the_step_by_step_reference(overrides: dict) -> None:
         expected = decode_future(ref_pose, ref_hip, torch.zeros(3, 3, dtype=torch.float64), exact_stats)
     assert joints.shape == (3, 4, config.predicted_frames, 17, 3)
     error = (joints.double() - expected).abs().max().item()
-    assert error < TOLERANCE_METRES, f"fast roll-out differs from the reference by {error:.2e} m"
+    # float32 rounds relative to the size of its numbers: these perturbed weights send the
+    # futures up to 8 m from the origin, where 1e-5 m is about ten float32 steps, and 20
+    # steps of a roll-out add them up. The tolerance grows with that size (a trained model's
+    # futures stay within a metre or two; the predictor test below keeps 1e-5 m).
+    tolerance = TOLERANCE_METRES * max(1.0, expected.abs().max().item())
+    assert error < tolerance, f"fast roll-out differs from the reference by {error:.2e} m"
 
 
 def test_teacher_forced_rollouts_match_the_reference() -> None:

@@ -259,11 +259,16 @@ class BodyProjection(nn.Module):
         self.register_buffer("per_coordinate", per_bone.t().contiguous(), persistent=False)  # (J-1, P)
         self.register_buffer("mean", torch.zeros(count * 3), persistent=False)  # (P,)
         self.register_buffer("std", torch.ones(count * 3), persistent=False)  # (P,)
+        # Metres -> z-scores as one element-wise offset + joints * inverse_std, (P,) each.
+        self.register_buffer("inverse_std", torch.ones(count * 3), persistent=False)
+        self.register_buffer("offset", torch.zeros(count * 3), persistent=False)
 
     def use_statistics(self, stats: Mapping[str, Tensor]) -> None:
         """Take the pose normalisation ``pose_mean``, ``pose_std`` ``(P,)`` of a normalizer."""
         self.mean.copy_(stats["pose_mean"])
         self.std.copy_(stats["pose_std"])
+        self.inverse_std.copy_(1.0 / self.std)
+        self.offset.copy_(-self.mean * self.inverse_std)
 
     def bones(self, pose: Tensor) -> Tensor:
         """Normalised ``pose (..., P)`` -> bone vectors in metres ``(..., J-1, 3)``."""
@@ -273,22 +278,16 @@ class BodyProjection(nn.Module):
         """Normalised observed ``pose (B, T_obs, P)`` -> mean bone lengths ``(B, J-1)``, metres."""
         return torch.linalg.vector_norm(self.bones(pose), dim=-1).mean(dim=1)
 
-    def factors(self) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-        """The two affine maps of :meth:`forward`, with the normalisation folded in: normalised
-        pose -> bones in metres, ``(P, P)`` and ``(P,)``, and bones -> normalised pose, the
-        same. A roll-out computes them once and passes them to every step."""
-        return (self.std[:, None] * self.to_bones, self.mean @ self.to_bones,
-                self.to_joints / self.std, -self.mean / self.std)
-
-    def forward(self, pose: Tensor, lengths: Tensor,
-                factors: tuple[Tensor, Tensor, Tensor, Tensor] | None = None) -> Tensor:
-        """Normalised ``pose (M, P)``, ``lengths (M, J-1)`` -> normalised ``(M, P)``;
-        ``factors``: :meth:`factors`, computed here when not given."""
-        to_bones, bone_offset, to_joints, joint_offset = self.factors() if factors is None else factors
-        bones = torch.addmm(bone_offset, pose, to_bones)  # (M, P), metres
+    def forward(self, pose: Tensor, lengths: Tensor) -> Tensor:
+        """Normalised ``pose (M, P)``, ``lengths (M, J-1)`` -> normalised ``(M, P)``."""
+        # The products see metres, not z-scores, and the normalisation stays element-wise:
+        # under bfloat16 autocast the products round to 3 digits, and folding the statistics
+        # into their matrices doubled the error of the bodies (measured).
+        bones = torch.addcmul(self.mean, pose, self.std) @ self.to_bones  # (M, P), metres
         # Flat rows throughout, no (M, J-1, 3) views: fewer operations a roll-out step.
         scale = lengths * ((bones * bones) @ self.per_bone).clamp_min(1e-12).rsqrt()  # (M, J-1)
-        return torch.addmm(joint_offset, bones * (scale @ self.per_coordinate), to_joints)
+        joints = (bones * (scale @ self.per_coordinate)) @ self.to_joints  # (M, P), metres
+        return torch.addcmul(self.offset, joints, self.inverse_std)
 
 
 class PoseGenerator(nn.Module):
@@ -331,7 +330,6 @@ class PoseGenerator(nn.Module):
         pose_weight = pose_weight.contiguous()  # (3H, P)
         prior_gates = torch.addmm(cell.bias_ih, prior, prior_weight.t())  # (M, 3H), every step
         head_weight = self.head.weight.t().contiguous()  # (H, P)
-        factors = None if projection is None else projection.factors()
         h = torch.tanh(self.init_hidden(prior))  # (M, H)
         previous = last_pose  # (M, P)
         outputs = []
@@ -339,7 +337,7 @@ class PoseGenerator(nn.Module):
             h = torch.gru_cell(previous, h, pose_weight, cell.weight_hh, prior_gates, cell.bias_hh)
             previous = previous + torch.addmm(self.head.bias, h, head_weight)  # previous + delta
             if projection is not None:
-                previous = projection(previous, lengths, factors)
+                previous = projection(previous, lengths)
             outputs.append(previous)
             if feed_teacher is not None and t + 1 < steps:
                 previous = torch.where(feed_teacher[:, t, None], teacher[:, t], previous)
