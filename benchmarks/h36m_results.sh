@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Reproduces docs/RESULTS.md: trains its rows two at a time (one thread each, as measured) or
 # one at a time on both cores (`--nproc 2`), then evaluates every row once on the test split.
-# Session 6's rows, then session 5's, then the session-3 rows
-# (plausible futures) and session 4's dlow-protocol rows come first; the rows of sessions 1 and 2 were measured with the code of commit abd005c, whose
-# defaults differ (check it out to reproduce them exactly).
+# The rows of sessions 6, 5, 3 and 4 come first, in that order; the rows of sessions 1 and 2
+# were measured with the code of commit abd005c, whose defaults differ (check it out to
+# reproduce them exactly).
 #   benchmarks/h36m_results.sh path/to/h36m_17j_50hz.npz [runs-folder]
 set -euo pipefail
 data=${1:?usage: $0 path/to/h36m_17j_50hz.npz [runs-folder]}
@@ -43,8 +43,7 @@ $dmmgan evaluate --checkpoint "$runs/h36m-dlow10-dmmgan-2proc/best.pt" --data "$
 # similarity for the dlow protocol; then the whole-sequence option under the dmmgan protocol.
 train_together dmmgan:-:h36m-dmmgan-v5:h36m-dmmgan-v5 dlow-10fps:-:h36m-dlow10-dmmgan-sequence:h36m-dlow10-dmmgan-sequence
 train_together dmmgan:-:h36m-ab-sequence-ramp:h36m-dmmgan-sequence
-$dmmgan train --nproc 2 --data "$data" --config "$configs/h36m-dmmgan-v5-2proc.toml" \
-    --out "$runs/h36m-dmmgan-v5-2proc" > "$runs/h36m-dmmgan-v5-2proc.log" 2>&1
+train_both dmmgan h36m-dmmgan-v5-2proc h36m-dmmgan-v5-2proc
 for name in h36m-dmmgan-v5 h36m-dmmgan-sequence h36m-dmmgan-v5-2proc; do
     $dmmgan evaluate --checkpoint "$runs/$name/best.pt" --data "$data" --json "$runs/results/$name.json"
 done

@@ -210,17 +210,17 @@ def encoder_layer(layer: nn.TransformerEncoderLayer, x: Tensor, mask: Tensor | N
     without the checks that ``nn.TransformerEncoderLayer`` runs in Python on every call to choose
     its fast path: about 0.05 ms a layer at batch 1 (measured), 0.3 ms over the six layers of
     one DMMGAN prediction."""
-    attention = layer.self_attn
+    attention, norm1, norm2 = layer.self_attn, layer.norm1, layer.norm2
     batch, length, width = x.shape
     heads = attention.num_heads
-    h = F.layer_norm(x, layer.norm1.normalized_shape, layer.norm1.weight, layer.norm1.bias, layer.norm1.eps)
+    h = F.layer_norm(x, norm1.normalized_shape, norm1.weight, norm1.bias, norm1.eps)
     query, key, value = F.linear(h, attention.in_proj_weight, attention.in_proj_bias).view(
         batch, length, 3, heads, width // heads).permute(2, 0, 3, 1, 4)  # each (B, heads, T, d / heads)
     mixed = F.scaled_dot_product_attention(query, key, value,
                                            attn_mask=None if mask is None else ~mask)
     x = x + F.linear(mixed.transpose(1, 2).reshape(batch, length, width),
                      attention.out_proj.weight, attention.out_proj.bias)
-    h = F.layer_norm(x, layer.norm2.normalized_shape, layer.norm2.weight, layer.norm2.bias, layer.norm2.eps)
+    h = F.layer_norm(x, norm2.normalized_shape, norm2.weight, norm2.bias, norm2.eps)
     return x + F.linear(F.relu(F.linear(h, layer.linear1.weight, layer.linear1.bias)),
                         layer.linear2.weight, layer.linear2.bias)
 
