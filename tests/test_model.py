@@ -294,18 +294,37 @@ def test_projected_rollouts_keep_the_observed_bone_lengths(skeleton_15) -> None:
 
 
 @pytest.mark.parametrize("masked", [False, True])
-def test_the_eval_encoder_equals_torchs_transformer_layers(masked: bool) -> None:
-    # In eval mode SequenceEncoder runs its layers' weights through encoder_layer, without
-    # nn.TransformerEncoderLayer's per-call checks; it must compute what the layers compute.
-    from dmmgan.model import SequenceEncoder
+@pytest.mark.parametrize("heads", [4, 1])
+def test_the_eval_encoder_equals_torchs_transformer_layers(masked: bool, heads: int) -> None:
+    # In eval mode SequenceEncoder runs its layers' weights through encoder_layer, or without a
+    # mask and autograd through torch's fused layer (fused_encoder_layer), in both cases
+    # without nn.TransformerEncoderLayer's per-call checks; it must compute what the layers
+    # compute. The reference is torch's layers with their own fast path switched off.
+    from dmmgan.model import SequenceEncoder, encoder_layer, fused_encoder_layer, fused_inference
 
-    encoder = SequenceEncoder(in_dim=6, d_model=16, max_len=7, num_layers=2, num_heads=4,
+    encoder = SequenceEncoder(in_dim=6, d_model=16, max_len=7, num_layers=2, num_heads=heads,
                               feedforward_dim=32, dropout=0.1).eval()
     x = torch.randn(3, 7, 6)
     mask = torch.rand(7, 7) < 0.3 if masked else None
     if mask is not None:
         mask.fill_diagonal_(False)  # every token may attend to itself
+    fastpath = torch.backends.mha.get_fastpath_enabled()
+    torch.backends.mha.set_fastpath_enabled(False)
+    try:
+        with torch.no_grad():
+            tokens = encoder.position(encoder.embed(x))
+            expected = encoder.encoder(tokens, mask=mask)
+            layer = encoder.encoder.layers[0]
+            first = layer(tokens, src_mask=mask)
+    finally:
+        torch.backends.mha.set_fastpath_enabled(fastpath)
     with torch.no_grad():
-        expected = encoder.encoder(encoder.position(encoder.embed(x)), mask=mask)
+        assert fused_inference("cpu")
         torch.testing.assert_close(encoder(x, mask=mask), expected, atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(encoder_layer(layer, tokens, mask), first, atol=1e-5, rtol=1e-5)
+        if not masked:
+            torch.testing.assert_close(fused_encoder_layer(layer, tokens), first, atol=1e-5, rtol=1e-5)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            assert not fused_inference("cpu")  # torch's fused layer has no autocast
+    assert not fused_inference("cpu")  # autograd on: the operations are recorded one by one
     assert (encoder(x, mask=mask) - encoder.train()(x, mask=mask)).abs().max() > 1e-3  # dropout

@@ -14,7 +14,7 @@ Nothing here assumes a particular skeleton: ``ModelConfig.num_joints`` sets ``P`
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import torch
@@ -198,8 +198,9 @@ class SequenceEncoder(nn.Module):
             h = h + offset
         if self.training:
             return self.encoder(h, mask=mask)
+        fused = mask is None and fused_inference(h.device.type)
         for layer in self.encoder.layers:
-            h = encoder_layer(layer, h, mask)
+            h = fused_encoder_layer(layer, h) if fused else encoder_layer(layer, h, mask)
         norm = self.encoder.norm
         return F.layer_norm(h, norm.normalized_shape, norm.weight, norm.bias, norm.eps)
 
@@ -223,6 +224,29 @@ def encoder_layer(layer: nn.TransformerEncoderLayer, x: Tensor, mask: Tensor | N
     h = F.layer_norm(x, norm2.normalized_shape, norm2.weight, norm2.bias, norm2.eps)
     return x + F.linear(F.relu(F.linear(h, layer.linear1.weight, layer.linear1.bias)),
                         layer.linear2.weight, layer.linear2.bias)
+
+
+def fused_inference(device_type: str) -> bool:
+    """Whether :func:`fused_encoder_layer` may run on ``device_type`` ("cpu", "cuda"): no
+    autograd, no autocast, and no tracer or exporter recording the operations (ONNX has no
+    counterpart of torch's fused layer)."""
+    return not (torch.is_grad_enabled() or torch.is_autocast_enabled(device_type)
+                or torch.jit.is_tracing() or torch.jit.is_scripting()
+                or torch.compiler.is_compiling())
+
+
+def fused_encoder_layer(layer: nn.TransformerEncoderLayer, x: Tensor) -> Tensor:
+    """:func:`encoder_layer` without a mask, as torch's fused kernel (the fast path that
+    ``nn.TransformerEncoderLayer`` takes in inference, called without its checks): one
+    operation a layer, 0.01 to 0.02 ms faster than :func:`encoder_layer` at batch 1
+    (measured). ``x (B, T, d) -> (B, T, d)``; only where :func:`fused_inference` holds."""
+    attention, norm1, norm2 = layer.self_attn, layer.norm1, layer.norm2
+    return torch._transformer_encoder_layer_fwd(
+        x, attention.embed_dim, attention.num_heads, attention.in_proj_weight,
+        attention.in_proj_bias, attention.out_proj.weight, attention.out_proj.bias,
+        False, True, norm1.eps, norm1.weight, norm1.bias, norm2.weight, norm2.bias,  # ReLU, pre-norm
+        layer.linear1.weight, layer.linear1.bias, layer.linear2.weight, layer.linear2.bias,
+        None, None)
 
 
 class BodyProjection(nn.Module):
@@ -280,14 +304,27 @@ class BodyProjection(nn.Module):
 
     def forward(self, pose: Tensor, lengths: Tensor) -> Tensor:
         """Normalised ``pose (M, P)``, ``lengths (M, J-1)`` -> normalised ``(M, P)``."""
-        # The products see metres, not z-scores, and the normalisation stays element-wise:
-        # under bfloat16 autocast the products round to 3 digits, and folding the statistics
-        # into their matrices doubled the error of the bodies (measured).
-        bones = torch.addcmul(self.mean, pose, self.std) @ self.to_bones  # (M, P), metres
-        # Flat rows throughout, no (M, J-1, 3) views: fewer operations a roll-out step.
-        scale = lengths * ((bones * bones) @ self.per_bone).clamp_min(1e-12).rsqrt()  # (M, J-1)
-        joints = (bones * (scale @ self.per_coordinate)) @ self.to_joints  # (M, P), metres
-        return torch.addcmul(self.offset, joints, self.inverse_std)
+        return self.step(lengths)(pose)
+
+    def step(self, lengths: Tensor) -> Callable[[Tensor], Tensor]:
+        """The projection onto ``lengths (M, J-1)`` as a function of one normalised ``pose
+        (M, P) -> (M, P)``, for the steps of a roll-out: it holds the buffers itself, where a
+        module call and its attribute look-ups cost about 5 us a step (measured)."""
+        mean, std, to_bones, per_bone = self.mean, self.std, self.to_bones, self.per_bone
+        per_coordinate, to_joints = self.per_coordinate, self.to_joints
+        offset, inverse_std = self.offset, self.inverse_std
+
+        def project(pose: Tensor) -> Tensor:
+            # The products see metres, not z-scores, and the normalisation stays element-wise:
+            # under bfloat16 autocast the products round to 3 digits, and folding the
+            # statistics into their matrices doubled the error of the bodies (measured).
+            bones = torch.addcmul(mean, pose, std) @ to_bones  # (M, P), metres
+            # Flat rows throughout, no (M, J-1, 3) views: fewer operations a roll-out step.
+            scale = lengths * ((bones * bones) @ per_bone).clamp_min(1e-12).rsqrt()  # (M, J-1)
+            joints = (bones * (scale @ per_coordinate)) @ to_joints  # (M, P), metres
+            return torch.addcmul(offset, joints, inverse_std)
+
+        return project
 
 
 class PoseGenerator(nn.Module):
@@ -330,14 +367,17 @@ class PoseGenerator(nn.Module):
         pose_weight = pose_weight.contiguous()  # (3H, P)
         prior_gates = torch.addmm(cell.bias_ih, prior, prior_weight.t())  # (M, 3H), every step
         head_weight = self.head.weight.t().contiguous()  # (H, P)
+        # Everything the steps read is a local: a module attribute costs about 0.5 us a look-up.
+        weight_hh, bias_hh, head_bias = cell.weight_hh, cell.bias_hh, self.head.bias
+        project = None if projection is None else projection.step(lengths)
         h = torch.tanh(self.init_hidden(prior))  # (M, H)
         previous = last_pose  # (M, P)
         outputs = []
         for t in range(steps):
-            h = torch.gru_cell(previous, h, pose_weight, cell.weight_hh, prior_gates, cell.bias_hh)
-            previous = previous + torch.addmm(self.head.bias, h, head_weight)  # previous + delta
-            if projection is not None:
-                previous = projection(previous, lengths)
+            h = torch.gru_cell(previous, h, pose_weight, weight_hh, prior_gates, bias_hh)
+            previous = previous + torch.addmm(head_bias, h, head_weight)  # previous + delta
+            if project is not None:
+                previous = project(previous)
             outputs.append(previous)
             if feed_teacher is not None and t + 1 < steps:
                 previous = torch.where(feed_teacher[:, t, None], teacher[:, t], previous)
@@ -522,11 +562,12 @@ class HipModule(nn.Module):
                       + torch.addmm(cell.bias_ih, history, history_weight.t()))  # (T_pred, M, 3H)
         hip_weight = hip_weight.contiguous()  # (3H, 3)
         head_weight = self.head.weight.t().contiguous()  # (H, 3)
+        weight_hh, bias_hh, head_bias = cell.weight_hh, cell.bias_hh, self.head.bias
         previous = last_hip
         outputs = []
-        for t in range(cfg.predicted_frames):
-            h = torch.gru_cell(previous, h, hip_weight, cell.weight_hh, step_gates[t], cell.bias_hh)
-            previous = previous + torch.addmm(self.head.bias, h, head_weight)  # (M, 3)
+        for gates in step_gates.unbind(0):  # (M, 3H) each
+            h = torch.gru_cell(previous, h, hip_weight, weight_hh, gates, bias_hh)
+            previous = previous + torch.addmm(head_bias, h, head_weight)  # (M, 3)
             outputs.append(previous)
         hip = torch.stack(outputs, dim=1)  # (B * K or B, T_pred, 3)
         if cfg.use_pose_for_hip:
