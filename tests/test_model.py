@@ -135,9 +135,12 @@ def test_teacher_forcing_ratio_one_feeds_the_ground_truth(share_generators: bool
     assert not torch.allclose(forced[:, 2:], forced_changed[:, 2:])
     # With zero residuals (heads zeroed), each step outputs exactly the pose it was fed.
     with torch.no_grad():
-        for generator in model.pose_module.generators:
-            generator.head.weight.zero_()
-            generator.head.bias.zero_()
+        if share_generators:
+            model.pose_module.generators[0].head.weight.zero_()
+            model.pose_module.generators[0].head.bias.zero_()
+        else:
+            model.pose_module.bank.head_weight.zero_()
+            model.pose_module.bank.head_bias.zero_()
     forced = model.rollout_teacher_forced(obs_pose, teacher, index, ratio=1.0)
     torch.testing.assert_close(forced[:, 0], obs_pose[:, -1])
     torch.testing.assert_close(forced[:, 1:], teacher[:, :-1])

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import torch
 
-from dmmgan.model import DMMGAN, ModelConfig
+from dmmgan.model import DMMGAN, ModelConfig, PoseGenerator
 from dmmgan.predict import Predictor, decode_future
 from dmmgan.protocols import get_protocol
 from dmmgan.representation import Normalizer
@@ -52,6 +52,22 @@ def reference_lengths(observed_pose, parents, mean, std):
     bones = torch.stack([joints[:, :, child] - joints[:, :, parent]
                          for child, parent in enumerate(parents) if parent >= 0], dim=2)
     return torch.linalg.vector_norm(bones, dim=-1).mean(dim=1)
+
+
+def bank_generator(bank, n):
+    """Generator ``n`` of a :class:`~dmmgan.model.GeneratorBank` as torch's layers
+    (``nn.Linear``, ``nn.GRUCell``, ``nn.Linear``) holding its weights."""
+    count, hidden, prior_dim = bank.init_weight.shape
+    pose_dim = bank.head_weight.shape[1]
+    generator = PoseGenerator(pose_dim=pose_dim, prior_dim=prior_dim, hidden=hidden).to(bank.init_weight.dtype)
+    with torch.no_grad():
+        for layer, names in ((generator.init_hidden, ("init_weight", "init_bias")),
+                             (generator.head, ("head_weight", "head_bias"))):
+            layer.weight.copy_(getattr(bank, names[0])[n])
+            layer.bias.copy_(getattr(bank, names[1])[n])
+        for name in ("weight_ih", "bias_ih", "weight_hh", "bias_hh"):
+            getattr(generator.cell, name).copy_(getattr(bank, name)[n])
+    return generator
 
 
 def reference_generator(generator, prior, last_pose, steps, project, teacher=None, feed=None):
@@ -90,9 +106,10 @@ def reference_forward(model: DMMGAN, observed_pose, observed_hip, stats):
             observed_pose[:, -1].repeat_interleave(samples, dim=0), cfg.predicted_frames,
             projector(observed_pose, samples)).view(batch, samples, cfg.predicted_frames, -1)
     else:
-        pose = torch.stack([reference_generator(generator, priors[:, n], observed_pose[:, -1],
-                                                cfg.predicted_frames, projector(observed_pose, 1))
-                            for n, generator in enumerate(pose_module.generators)], dim=1)
+        pose = torch.stack([reference_generator(bank_generator(pose_module.bank, n), priors[:, n],
+                                                observed_pose[:, -1], cfg.predicted_frames,
+                                                projector(observed_pose, 1))
+                            for n in range(samples)], dim=1)
 
     encoded = hip_module.history_encoder(observed_hip).flatten(1)
     history = hip_module.history_projection(torch.cat([encoded, observed_hip.flatten(1)], 1))
@@ -171,9 +188,11 @@ def test_the_rollouts_match_the_step_by_step_reference(overrides: dict) -> None:
     assert error < tolerance, f"fast roll-out differs from the reference by {error:.2e} m"
 
 
-def test_teacher_forced_rollouts_match_the_reference() -> None:
+@pytest.mark.parametrize("share_generators", [True, False])
+def test_teacher_forced_rollouts_match_the_reference(share_generators: bool) -> None:
     torch.manual_seed(0)
-    config = ModelConfig(**SIZES, num_samples=3, parents=H36M_17.parents)
+    config = ModelConfig(**SIZES, num_samples=3, parents=H36M_17.parents,
+                         share_generators=share_generators)
     model = DMMGAN(config).eval()
     stats = random_stats(config, torch.Generator().manual_seed(2))
     model.use_statistics(stats)
@@ -186,10 +205,18 @@ def test_teacher_forced_rollouts_match_the_reference() -> None:
         feed = torch.rand(6, config.predicted_frames - 1, generator=torch.Generator().manual_seed(3)) < 0.5
         prior = model.pose_module.priors(observed_pose)[torch.arange(6), index]
         lengths = reference_lengths(observed_pose, config.parents, stats["pose_mean"], stats["pose_std"])
-        expected = reference_generator(
-            model.pose_module.generators[0], prior, observed_pose[:, -1], config.predicted_frames,
-            lambda pose: reference_projection(pose, lengths, config.parents, stats["pose_mean"],
-                                              stats["pose_std"]), teacher, feed)
+        def rollout(generator, rows):
+            return reference_generator(
+                generator, prior[rows], observed_pose[rows, -1], config.predicted_frames,
+                lambda pose: reference_projection(pose, lengths[rows], config.parents,
+                                                  stats["pose_mean"], stats["pose_std"]),
+                teacher[rows], feed[rows])
+
+        if share_generators:
+            expected = rollout(model.pose_module.generators[0], slice(None))
+        else:  # history b by generator index[b] of the bank
+            expected = torch.cat([rollout(bank_generator(model.pose_module.bank, int(n)), slice(b, b + 1))
+                                  for b, n in enumerate(index)])
     metres = ((forced - expected) * stats["pose_std"]).abs().max().item()
     assert 0 < feed.float().mean() < 1 and metres < TOLERANCE_METRES
 

@@ -384,6 +384,83 @@ class PoseGenerator(nn.Module):
         return torch.stack(outputs, dim=1)
 
 
+class GeneratorBank(nn.Module):
+    """``N`` GRU generators with weights of their own, as the paper's figure draws them, rolled
+    out together: each step is one batched product per weight over the generators. A training
+    step costs 1.07 times a shared generator's (measured on one thread, synthetic data); the
+    loop over N modules it replaces was about 3 times (docs/MODEL.md).
+
+    Generator ``n`` is :class:`PoseGenerator`'s step with its own weights, stored as torch's
+    layers store them (``(out, in)``, gates in the order r, z, n) with a leading ``N``:
+    ``init_weight (N, H, Z)``, ``weight_ih (N, 3H, P + Z)``, ``weight_hh (N, 3H, H)``,
+    ``head_weight (N, P, H)``, and the matching biases. Each is initialised as torch's
+    ``nn.Linear`` and ``nn.GRUCell`` are.
+    """
+
+    def __init__(self, *, count: int, pose_dim: int, prior_dim: int, hidden: int) -> None:
+        super().__init__()
+        self.pose_dim = pose_dim
+
+        def uniform(*shape: int, fan_in: int) -> nn.Parameter:
+            bound = fan_in ** -0.5
+            return nn.Parameter(torch.empty(count, *shape).uniform_(-bound, bound))
+
+        self.init_weight = uniform(hidden, prior_dim, fan_in=prior_dim)
+        self.init_bias = uniform(hidden, fan_in=prior_dim)
+        self.weight_ih = uniform(3 * hidden, pose_dim + prior_dim, fan_in=hidden)
+        self.bias_ih = uniform(3 * hidden, fan_in=hidden)
+        self.weight_hh = uniform(3 * hidden, hidden, fan_in=hidden)
+        self.bias_hh = uniform(3 * hidden, fan_in=hidden)
+        self.head_weight = uniform(pose_dim, hidden, fan_in=hidden)
+        self.head_bias = uniform(pose_dim, fan_in=hidden)
+
+    def forward(
+        self,
+        prior: Tensor,
+        last_pose: Tensor,
+        steps: int,
+        teacher: Tensor | None = None,
+        feed_teacher: Tensor | None = None,
+        projection: BodyProjection | None = None,
+        lengths: Tensor | None = None,
+    ) -> Tensor:
+        """Roll out ``steps`` poses for ``M`` sequences of each of the ``N`` generators.
+
+        prior ``(N, M, Z)``; last_pose ``(N, M, P)``; teacher ``(N, M, steps, P)`` and
+        feed_teacher ``(N, M, steps - 1)`` bool, ``lengths (N, M, J-1)``: as for
+        :meth:`PoseGenerator.forward`. Returns ``(N, M, steps, P)``.
+        """
+        groups, rows = prior.shape[:2]
+        pose_weight, prior_weight = self.weight_ih.split(
+            [self.pose_dim, self.weight_ih.shape[-1] - self.pose_dim], dim=-1)
+        pose_weight = pose_weight.transpose(1, 2)  # (N, P, 3H)
+        weight_hh = self.weight_hh.transpose(1, 2)  # (N, H, 3H)
+        bias_hh = self.bias_hh[:, None]  # (N, 1, 3H)
+        head_weight = self.head_weight.transpose(1, 2)  # (N, H, P)
+        head_bias = self.head_bias[:, None]  # (N, 1, P)
+        # As in PoseGenerator: the prior's share of the input gates is the same every step.
+        prior_gates = torch.baddbmm(self.bias_ih[:, None], prior, prior_weight.transpose(1, 2))
+        h = torch.tanh(torch.baddbmm(self.init_bias[:, None], prior,
+                                     self.init_weight.transpose(1, 2)))  # (N, M, H)
+        project = None if projection is None else projection.step(lengths.flatten(0, 1))
+        previous = last_pose  # (N, M, P)
+        outputs = []
+        for t in range(steps):
+            input_r, input_z, input_n = torch.baddbmm(prior_gates, previous, pose_weight).chunk(3, -1)
+            hidden_r, hidden_z, hidden_n = torch.baddbmm(bias_hh, h, weight_hh).chunk(3, -1)
+            reset = torch.sigmoid(input_r + hidden_r)
+            update = torch.sigmoid(input_z + hidden_z)
+            candidate = torch.tanh(input_n + reset * hidden_n)
+            h = candidate + update * (h - candidate)  # torch's GRU: (1 - z) n + z h
+            previous = previous + torch.baddbmm(head_bias, h, head_weight)
+            if project is not None:
+                previous = project(previous.flatten(0, 1)).view(groups, rows, -1)
+            outputs.append(previous)
+            if feed_teacher is not None and t + 1 < steps:
+                previous = torch.where(feed_teacher[:, :, t, None], teacher[:, :, t], previous)
+        return torch.stack(outputs, dim=2)
+
+
 class PoseModule(nn.Module):
     """Transformer encoder -> latent ``l_E`` -> ``N`` learned priors -> ``N`` GRU roll-outs."""
 
@@ -407,13 +484,11 @@ class PoseModule(nn.Module):
             nn.ReLU(),
             nn.Linear(config.gru_hidden, config.num_samples * config.prior_dim),
         )
-        num_generators = 1 if config.share_generators else config.num_samples
-        self.generators = nn.ModuleList(
-            PoseGenerator(
-                pose_dim=config.pose_dim, prior_dim=config.prior_dim, hidden=config.gru_hidden
-            )
-            for _ in range(num_generators)
-        )
+        sizes = dict(pose_dim=config.pose_dim, prior_dim=config.prior_dim, hidden=config.gru_hidden)
+        if config.share_generators:
+            self.generators = nn.ModuleList([PoseGenerator(**sizes)])
+        else:
+            self.bank = GeneratorBank(count=config.num_samples, **sizes)
         self.projection = BodyProjection(config.parents) if config.projects_bones else None
 
     def _projector(self, observed_pose: Tensor, repeats: int = 1) -> dict[str, Tensor | BodyProjection | None]:
@@ -445,12 +520,13 @@ class PoseModule(nn.Module):
                 **self._projector(observed_pose, cfg.num_samples),
             )  # (B * N, T_pred, P)
             return flat.view(batch, cfg.num_samples, cfg.predicted_frames, cfg.pose_dim)
+        samples = cfg.num_samples
         project = self._projector(observed_pose)
-        rollouts = [
-            generator(priors[:, n], last_pose, cfg.predicted_frames, **project)
-            for n, generator in enumerate(self.generators)
-        ]
-        return torch.stack(rollouts, dim=1)
+        if project:
+            project["lengths"] = project["lengths"].expand(samples, -1, -1)  # (N, B, J-1)
+        rollouts = self.bank(priors.transpose(0, 1), last_pose.expand(samples, -1, -1),
+                             cfg.predicted_frames, **project)  # (N, B, T_pred, P)
+        return rollouts.transpose(0, 1)
 
     def rollout_teacher_forced(
         self,
@@ -488,14 +564,27 @@ class PoseModule(nn.Module):
         if self.config.share_generators:
             return self.generators[0](prior, last_pose, steps, teacher_pose, feed_teacher,
                                       **self._projector(observed_pose))
-        output = observed_pose.new_empty(batch, steps, self.config.pose_dim)
-        for n in sample_index.unique().tolist():
-            chosen = sample_index == n
-            output[chosen] = self.generators[n](
-                prior[chosen], last_pose[chosen], steps, teacher_pose[chosen], feed_teacher[chosen],
-                **self._projector(observed_pose[chosen]),
-            )
-        return output
+        # History b by generator sample_index[b]: the histories are grouped by generator into
+        # N groups of G rows (G: the largest group; the other groups' spare rows repeat history
+        # 0 and are not read), so that one batched roll-out serves them all.
+        samples = self.config.num_samples
+        counts = torch.bincount(sample_index, minlength=samples)  # (N,)
+        rows = int(counts.max())
+        order = torch.argsort(sample_index, stable=True)  # (B,) histories by generator
+        start = torch.cumsum(counts, 0) - counts  # (N,) the first of each generator in order
+        generator_of = sample_index[order]
+        slot = generator_of * rows + torch.arange(batch, device=order.device) - start[generator_of]
+        history_of_slot = order.new_zeros(samples * rows).index_copy_(0, slot, order)  # (N * G,)
+
+        def grouped(tensor: Tensor) -> Tensor:
+            return tensor[history_of_slot].view(samples, rows, *tensor.shape[1:])
+
+        project = self._projector(observed_pose)
+        if project:
+            project["lengths"] = grouped(project["lengths"])  # (N, G, J-1)
+        rollouts = self.bank(grouped(prior), grouped(last_pose), steps, grouped(teacher_pose),
+                             grouped(feed_teacher), **project)  # (N, G, T_pred, P)
+        return rollouts.flatten(0, 1)[slot[torch.argsort(order)]]
 
 
 class HipModule(nn.Module):
