@@ -228,10 +228,10 @@ def encoder_layer(layer: nn.TransformerEncoderLayer, x: Tensor, mask: Tensor | N
 
 def fused_inference(device_type: str) -> bool:
     """Whether :func:`fused_encoder_layer` may run on ``device_type`` ("cpu", "cuda"): no
-    autograd, no autocast, and no tracer or exporter recording the operations (ONNX has no
-    counterpart of torch's fused layer)."""
+    autograd, no autocast, and no ONNX export or compiler recording the operations (ONNX has
+    no counterpart of torch's fused layer; a TorchScript trace keeps it)."""
     return not (torch.is_grad_enabled() or torch.is_autocast_enabled(device_type)
-                or torch.jit.is_tracing() or torch.jit.is_scripting()
+                or torch.onnx.is_in_onnx_export() or torch.jit.is_scripting()
                 or torch.compiler.is_compiling())
 
 
