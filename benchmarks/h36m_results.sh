@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces docs/RESULTS.md: trains its rows two at a time (one thread each, as measured) or
 # one at a time on both cores (`--nproc 2`), then evaluates every row once on the test split.
-# The rows of sessions 6, 5, 3 and 4 come first, in that order; the rows of sessions 1 and 2
+# The rows of sessions 7, 6, 5, 3 and 4 come first, in that order; the rows of sessions 1 and 2
 # were measured with the code of commit abd005c, whose defaults differ (check it out to
 # reproduce them exactly).
 #   benchmarks/h36m_results.sh path/to/h36m_17j_50hz.npz [runs-folder]
@@ -31,6 +31,11 @@ train_both() {  # protocol config out: one run, two gloo processes of one thread
 }
 
 mkdir -p "$runs/results"
+# Session 7: the 10 FPS DMMGAN for the dlow protocol at epsilon 0.15 on both cores, for the
+# issue's 90 minutes less evaluation.
+train_both dlow-10fps h36m-dlow10-dmmgan-s7 h36m-dlow10-dmmgan-s7
+$dmmgan evaluate --checkpoint "$runs/h36m-dlow10-dmmgan-s7/best.pt" --data "$data" --protocol dlow \
+    --json "$runs/results/dlow-h36m-dlow10-dmmgan-s7.json"
 # Session 6: the default DMMGAN on both cores for the headline's whole 60 minutes, then the
 # 10 FPS DMMGAN for the dlow protocol on both cores.
 train_both dmmgan h36m-dmmgan-v6-2proc h36m-dmmgan-v6-2proc
