@@ -36,6 +36,12 @@ mkdir -p "$runs/results"
 train_both dlow-10fps h36m-dlow10-dmmgan-s7 h36m-dlow10-dmmgan-s7
 $dmmgan evaluate --checkpoint "$runs/h36m-dlow10-dmmgan-s7/best.pt" --data "$data" --protocol dlow \
     --json "$runs/results/dlow-h36m-dlow10-dmmgan-s7.json"
+# Session 7 (issue 9): separate generators, with the paper's M-step schedule (validation only)
+# and with the similarity loss throughout.
+train_both dmmgan h36m-ab-bank-schedule h36m-ab-bank-schedule
+train_both dmmgan h36m-dmmgan-v7-2proc h36m-dmmgan-v7-2proc
+$dmmgan evaluate --checkpoint "$runs/h36m-dmmgan-v7-2proc/best.pt" --data "$data" \
+    --json "$runs/results/h36m-dmmgan-v7-2proc.json"
 # Session 6: the default DMMGAN on both cores for the headline's whole 60 minutes, then the
 # 10 FPS DMMGAN for the dlow protocol on both cores.
 train_both dmmgan h36m-dmmgan-v6-2proc h36m-dmmgan-v6-2proc
