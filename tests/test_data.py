@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import re
 from pathlib import Path
 
@@ -249,6 +251,26 @@ def test_train_and_val_windows_by_hand(train_archive, protocol) -> None:
         start = train.starts[i]
         np.testing.assert_array_equal(
             window, train_archive.sequences[train.keys[i]][start:start + span + 1:protocol.frame_step])
+
+
+def test_a_held_out_subject_validates_whole(train_archive) -> None:
+    # S5 held out: all of its 1500 frames are validation (1500 - 125 = 1375 frames of starts,
+    # one window per 25 at 50 Hz), none are training; S1 keeps its tail only with val_fraction.
+    split = SplitConfig(val_subjects=("S5",))
+    train = make_windows(train_archive, DLOW, "train", split)
+    val = make_windows(train_archive, DLOW, "val", split)
+    assert set(train.keys) == {"S1/Walking 1"} and len(train) == 1225
+    s5 = np.array(val.keys) == "S5/Eating 1"
+    assert val.starts[s5].tolist() == list(range(0, 1375, 25))
+    assert val.starts[~s5].tolist() == [1350]
+    only = make_windows(train_archive, DLOW, "val", replace(split, val_fraction=0.0))
+    assert set(only.keys) == {"S5/Eating 1"}
+    assert len(make_windows(train_archive, DLOW, "train", replace(split, val_fraction=0.0))) == 1375
+    with pytest.raises(ValueError, match="not training subjects"):
+        make_windows(train_archive, DLOW, "val", SplitConfig(val_subjects=("S9",)))
+    with pytest.raises(ValueError, match="nothing is left to train on"):
+        make_windows(train_archive, DLOW, "val", SplitConfig(train_subjects=("S1", "S5"),
+                                                             val_subjects=("S1", "S5")))
 
 
 def test_dmmgan_train_windows_use_all_five_phases(train_archive) -> None:

@@ -247,18 +247,38 @@ def test_weighted_mse_weighs_features() -> None:
 
 
 def test_multimodal_loss_matches_each_future_to_its_nearest_sample() -> None:
-    from dmmgan.losses import metric_distance, multimodal_loss
+    from dmmgan.losses import metric_distance, multimodal_loss, nearest_matches
 
     pred = torch.stack([torch.zeros(2, 3), torch.full((2, 3), 10.0)])[None].requires_grad_(True)  # (1, 2, T=2, D=3)
     futures = torch.stack([torch.full((2, 3), 1.0), torch.full((2, 3), 9.0), torch.full((2, 3), 50.0)])[None]
     valid = torch.tensor([[True, True, False]])  # the third is no neighbour
     distance = metric_distance(pred[:, None], futures[:, :, None])  # (1, K, N)
-    loss = multimodal_loss(pred, futures, valid, distance=distance)
+    loss = multimodal_loss(pred, futures, valid, match=nearest_matches(distance))
     torch.testing.assert_close(loss, torch.tensor(1.0))  # (1^2 + 1^2) / 2
     loss.backward()
     assert (pred.grad[0, 0] < 0).all() and (pred.grad[0, 1] > 0).all()  # both pulled to their match
-    none = multimodal_loss(pred, futures, torch.zeros(1, 3, dtype=torch.bool), distance=distance)
+    none = multimodal_loss(pred, futures, torch.zeros(1, 3, dtype=torch.bool),
+                           match=nearest_matches(distance))
     assert none.item() == 0.0
+
+
+def test_distinct_matches_give_each_future_its_own_sample_other_than_the_best() -> None:
+    from dmmgan.losses import distinct_matches, nearest_matches
+
+    # Samples at 0, 1, 2, 3 (one coordinate); futures at 0.9, 1.1 and 5 (invalid).
+    distance = (torch.tensor([0.9, 1.1, 5.0])[:, None] - torch.arange(4.0)[None]).abs()[None]  # (1, 3, 4)
+    valid = torch.tensor([[True, True, False]])
+    assert nearest_matches(distance).tolist() == [[1, 1, 3]]  # both valid ones pick sample 1
+    assert distinct_matches(distance, valid).tolist() == [[0, 1, 3]]  # least total: 0.9 + 0.1
+    # Sample 1 is the best one: the two futures go to 0 and 2.
+    assert distinct_matches(distance, valid, exclude=torch.tensor([1])).tolist() == [[0, 2, 3]]
+    # Two items, each with its own best sample: no sample is matched twice, the best never.
+    distance = torch.rand(2, 3, 4, generator=torch.Generator().manual_seed(0))
+    match = distinct_matches(distance, torch.ones(2, 3, dtype=torch.bool), exclude=torch.tensor([0, 3]))
+    for row, best in zip(match.tolist(), (0, 3)):
+        assert len(set(row)) == 3 and best not in row
+    with pytest.raises(ValueError, match="cannot each get"):
+        distinct_matches(torch.rand(1, 4, 4), torch.ones(1, 4, dtype=torch.bool), exclude=torch.tensor([0]))
 
 
 def test_similarity_loss_takes_one_threshold_per_joint() -> None:

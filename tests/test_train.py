@@ -17,6 +17,7 @@ from dmmgan.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from dmmgan.config import ConfigError, RunConfig
 from dmmgan.predict import Predictor
 from dmmgan.protocols import get_protocol
+from dmmgan.skeleton import H36M_17
 from dmmgan.train import train
 
 def _train_cli(out: Path, config: Path | None, steps: int, *extra: str) -> subprocess.Popen:
@@ -125,6 +126,11 @@ def test_configs_reject_unknown_and_derived_keys(tmp_path):
         RunConfig.from_dict({"train": {"similarity_horizon": "late"}})
     with pytest.raises(ConfigError, match="similarity_scale = 'uniform'"):
         RunConfig.from_dict({"train": {"similarity_variant": "sequence"}})
+    with pytest.raises(ConfigError, match="unknown multimodal_match"):
+        RunConfig.from_dict({"train": {"multimodal_match": "closest"}})
+    distinct = RunConfig.from_dict({"train": {"multimodal_match": "distinct", "multimodal_futures": 10}})
+    with pytest.raises(ConfigError, match="multimodal_futures must be at most 9 for N = 10"):
+        distinct.resolved(get_protocol("dmmgan"), H36M_17)
     bad = tmp_path / "bad.toml"
     bad.write_text("[train\nsteps = 3")
     with pytest.raises(ConfigError, match="not valid TOML"):

@@ -36,6 +36,7 @@ DERIVED_MODEL_FIELDS = ("num_joints", "observed_frames", "predicted_frames", "nu
                         "use_pose_for_hip", "parents")
 POSE_LOSSES = ("metric", "paper")
 SIMILARITY_SCALES = ("joint", "uniform")
+MULTIMODAL_MATCHES = ("nearest", "distinct")
 
 
 class ConfigError(ValueError):
@@ -111,6 +112,11 @@ class TrainConfig:
     # observed pose lies within multimodal_threshold (the metric's, metres) of its own, drawn
     # from a pool of multimodal_pool random training windows; each is matched to its nearest
     # sample, which gets its MSE. This gives a data term to samples other than Gamma.
+    # multimodal_match: "nearest", each future to its nearest sample (DLow's and GSPS's rule;
+    # most of them pick Gamma or its neighbours); "distinct", each to a sample of its own other
+    # than Gamma (the assignment of least total distance), so that up to N - 1 samples get
+    # one; it needs multimodal_futures <= N - 1.
+    multimodal_match: str = "nearest"
     multimodal_weight: float = 0.5
     multimodal_threshold: float = 0.5
     multimodal_futures: int = 4
@@ -151,6 +157,9 @@ class TrainConfig:
         if self.similarity_variant == "sequence" and self.similarity_scale != "uniform":
             raise ConfigError("similarity_variant 'sequence' takes one threshold for the whole "
                               "sequence: set similarity_scale = 'uniform'")
+        if self.multimodal_match not in MULTIMODAL_MATCHES:
+            raise ConfigError(f"unknown multimodal_match {self.multimodal_match!r}; valid: "
+                              f"{', '.join(MULTIMODAL_MATCHES)}")
         if self.pose_loss not in POSE_LOSSES:
             raise ConfigError(f"unknown pose_loss {self.pose_loss!r}; valid: {', '.join(POSE_LOSSES)}")
         for name in ("multimodal_weight", "multimodal_threshold", "pose_prior_weight", "onset_weight"):
@@ -223,6 +232,13 @@ class RunConfig:
         derived = dict(num_joints=skeleton.num_joints, observed_frames=protocol.observed_frames,
                        predicted_frames=protocol.predicted_frames, num_samples=protocol.num_samples,
                        use_pose_for_hip=self.train.variant != "hip-only", parents=skeleton.parents)
+        train = self.train
+        if (train.method == "dmmgan" and train.multimodal_match == "distinct"
+                and train.multimodal_weight > 0 and train.multimodal_futures > protocol.num_samples - 1):
+            raise ConfigError(f"multimodal_match 'distinct' gives each future its own sample other "
+                              f"than the best one: multimodal_futures must be at most "
+                              f"{protocol.num_samples - 1} for N = {protocol.num_samples}, got "
+                              f"{train.multimodal_futures}")
         names = {f.name for f in dataclasses.fields(self.model)}
         model = dataclasses.replace(self.model, **{key: value for key, value in derived.items()
                                                    if key in names})

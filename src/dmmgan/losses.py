@@ -10,8 +10,10 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 
+import numpy as np
 import torch
 import torch.nn.functional as F
+from scipy.optimize import linear_sum_assignment
 from torch import Tensor
 
 SIMILARITY_VARIANTS = ("paper", "hinge", "sequence")
@@ -79,27 +81,59 @@ def teacher_forcing_loss(teacher_forced: Tensor, target: Tensor,
     return weighted_mse(teacher_forced, target, weights)
 
 
-def multimodal_loss(pred: Tensor, futures: Tensor, valid: Tensor, *, distance: Tensor,
+def multimodal_loss(pred: Tensor, futures: Tensor, valid: Tensor, *, match: Tensor,
                     weights: Tensor | None = None, count: Tensor | None = None) -> Tensor:
-    """Multimodal pseudo ground truth: each valid future is matched to its nearest sample,
-    and that sample gets the (weighted) MSE to it; the mean over valid futures (0 if none).
+    """Multimodal pseudo ground truth: each valid future ``k`` pulls its matched sample
+    ``match[b, k]`` (:func:`nearest_matches` or :func:`distinct_matches`) with the (weighted)
+    MSE to it; the mean over valid futures (0 if none).
 
     The sum is divided by ``count``, by default the number of valid futures (at least 1); a
     process of a distributed run passes the mean count over the processes, so that the
     average of the processes' losses is the whole batch's mean.
 
-    pred ``(B, N, T, D)``, futures ``(B, K, T, D)``, valid ``(B, K)`` bool, distance
-    ``(B, K, N)`` (no gradient needed: it only picks the match), ``weights (D,)`` -> scalar.
+    pred ``(B, N, T, D)``, futures ``(B, K, T, D)``, valid ``(B, K)`` bool, match ``(B, K)``
+    long, ``weights (D,)`` -> scalar.
     """
-    nearest = distance.argmin(dim=-1)  # (B, K)
     rows = torch.arange(pred.shape[0], device=pred.device)[:, None]
-    squared = (pred[rows, nearest] - futures).pow(2)  # (B, K, T, D)
+    squared = (pred[rows, match] - futures).pow(2)  # (B, K, T, D)
     if weights is not None:
         squared = squared * weights
     per_future = squared.mean(dim=(-2, -1))  # (B, K)
     if count is None:
         count = valid.sum().clamp_min(1)
     return (per_future * valid).sum() / count
+
+
+def nearest_matches(distance: Tensor) -> Tensor:
+    """Each future's nearest sample (DLow's and GSPS's rule; several futures may share one):
+    ``distance (B, K, N)`` -> ``(B, K)`` long."""
+    return distance.argmin(dim=-1)
+
+
+def distinct_matches(distance: Tensor, valid: Tensor, exclude: Tensor | None = None) -> Tensor:
+    """A sample of its own for each valid future: the one-to-one assignment of minimal total
+    distance (the Hungarian method), leaving sample ``exclude[b]`` (the best one, which the
+    best-of-N loss already trains) out. Invalid futures get their nearest sample (their loss
+    is masked out).
+
+    ``distance (B, K, N)``, ``valid (B, K)`` bool, ``exclude (B,)`` long -> ``(B, K)`` long.
+    Needs ``K <= N - 1`` when ``exclude`` is given (``K <= N`` otherwise).
+    """
+    num_items, num_futures, num_samples = distance.shape
+    free = num_samples - (exclude is not None)
+    if num_futures > free:
+        raise ValueError(f"{num_futures} futures cannot each get one of {free} samples")
+    cost = distance.detach().double()
+    if exclude is not None:
+        cost = cost.scatter(-1, exclude.view(-1, 1, 1).expand(-1, num_futures, 1), float("inf"))
+    match = cost.argmin(dim=-1).cpu()
+    cost, valid = cost.cpu().numpy(), valid.cpu().numpy()
+    for item in range(num_items):
+        rows = np.flatnonzero(valid[item])
+        if len(rows):
+            picked, columns = linear_sum_assignment(cost[item, rows])
+            match[item, rows[picked]] = torch.from_numpy(columns)
+    return match.to(distance.device)
 
 
 def horizon_weights(frames: int, horizon: str, *, device: torch.device | None = None) -> Tensor:

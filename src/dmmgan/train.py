@@ -388,9 +388,11 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
             with torch.no_grad():
                 distance = losses.metric_distance(
                     metres[:, None], (futures * stats["pose_std"] + stats["pose_mean"])[:, :, None])
+                match = (losses.distinct_matches(distance, valid, exclude=best)
+                         if cfg.multimodal_match == "distinct" else losses.nearest_matches(distance))
             # The mean over the whole batch's valid futures, in every process.
             count = mean_count(valid.sum(), trainer.processes) if trainer.processes.distributed else None
-            terms["multimodal"] = losses.multimodal_loss(pose, futures, valid, distance=distance,
+            terms["multimodal"] = losses.multimodal_loss(pose, futures, valid, match=match,
                                                          weights=weights, count=count)
             factors["multimodal"] = cfg.multimodal_weight
         if trainer.prior is not None:

@@ -39,6 +39,10 @@ class SplitConfig:
     # The tail of each training sequence held out for validation (hyper-parameters, model
     # selection). 10% keeps ~90% of the training motion while giving ~1,000 validation windows.
     val_fraction: float = 0.1
+    # Training subjects held out whole for validation (for example ("S8",)): their sequences
+    # give validation windows only, so that model choice sees a person it never trained on.
+    # The other training subjects still give the tails of val_fraction (0: none).
+    val_subjects: tuple[str, ...] = ()
     train_stride: int = 1
 
     def __post_init__(self) -> None:
@@ -53,8 +57,15 @@ class SplitConfig:
     def resolved(self, skeleton: Skeleton) -> "SplitConfig":
         """This split with the empty subject lists filled in from the dataset of ``skeleton``."""
         dataset = dataset_for(skeleton)
-        return replace(self, train_subjects=self.train_subjects or dataset.train_subjects,
-                       test_subjects=self.test_subjects or dataset.test_subjects)
+        resolved = replace(self, train_subjects=self.train_subjects or dataset.train_subjects,
+                           test_subjects=self.test_subjects or dataset.test_subjects)
+        unknown = set(self.val_subjects) - set(resolved.train_subjects)
+        if unknown:
+            raise ValueError(f"validation subjects {sorted(unknown)} are not training subjects "
+                             f"{list(resolved.train_subjects)}")
+        if set(self.val_subjects) == set(resolved.train_subjects):
+            raise ValueError("every training subject is held out for validation: nothing is left to train on")
+        return resolved
 
 
 @dataclass
@@ -135,8 +146,13 @@ def make_windows(archive: MotionArchive, protocol: Protocol, split: str,
             excluded.append(key)
             continue
         first, last = 0, len(joints)
-        if split != "test":
+        held_out = parse_key(key)[0] in config.val_subjects
+        if split == "train" and held_out:
+            continue
+        if split != "test" and not held_out:
             boundary = len(joints) - int(round(config.val_fraction * len(joints)))
+            if split == "val" and boundary == len(joints):
+                continue  # val_fraction = 0: no tail of this sequence
             first, last = (0, boundary) if split == "train" else (boundary, len(joints))
         phases = range(step) if split == "train" else (0,)
         stride = config.train_stride if split == "train" else protocol.observed_frames
