@@ -297,8 +297,25 @@ def test_similarity_loss_can_leave_the_best_sample_out() -> None:
     torch.testing.assert_close(loss, torch.tensor((2.0 - 0.9) ** 2))  # the pair (1, 2)
     loss.backward()
     assert pred.grad[0, 0].abs().sum() == 0 and pred.grad[0, 1].abs().sum() > 0
-    with pytest.raises(ValueError, match="at least 3"):
+    with pytest.raises(ValueError, match="at least 2 samples of each item left in"):
         similarity_loss(pred[:, :2], epsilon=1.0, variant="hinge", exclude=torch.tensor([0]))
+
+
+@pytest.mark.parametrize("variant", ["hinge", "sequence"])
+def test_similarity_loss_leaves_masked_samples_alone(variant) -> None:
+    # Four samples along x at 0, 0.1, 1 and 3; item 0 masks samples 0 and 1 (the closest
+    # pair), item 1 masks sample 2 only. Masked samples get no gradient.
+    pred = torch.tensor([0.0, 0.1, 1.0, 3.0]).view(1, 4, 1, 1, 1) * torch.tensor([1.0, 0.0, 0.0])
+    pred = pred.expand(2, 4, 1, 1, 3).clone().requires_grad_(True)
+    mask = torch.tensor([[True, True, False, False], [False, False, True, False]])
+    loss = similarity_loss(pred, epsilon=2.5, variant=variant, exclude=mask)
+    loss.backward()
+    assert pred.grad[0, :2].abs().max() == 0 and pred.grad[1, 2].abs().max() == 0
+    assert pred.grad[0, 2:].abs().max() > 0 and pred.grad[1, :2].abs().max() > 0
+    if variant == "hinge":  # item 0: the pair (2, 3), 2 apart; item 1: the pair (0, 1)
+        torch.testing.assert_close(loss, torch.tensor(((2.5 - 2.0) ** 2 + (2.5 - 0.1) ** 2) / 2))
+    with pytest.raises(ValueError, match="exclude mask must have shape"):
+        similarity_loss(pred, epsilon=1.0, variant=variant, exclude=mask[:, :3])
 
 
 def test_horizon_weights_grow_linearly_with_mean_one() -> None:

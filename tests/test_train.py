@@ -128,6 +128,9 @@ def test_configs_reject_unknown_and_derived_keys(tmp_path):
         RunConfig.from_dict({"train": {"similarity_variant": "sequence"}})
     with pytest.raises(ConfigError, match="unknown multimodal_match"):
         RunConfig.from_dict({"train": {"multimodal_match": "closest"}})
+    explorers = RunConfig.from_dict({"train": {"similarity_samples": 2}})
+    with pytest.raises(ConfigError, match=r"similarity_samples must be 0 \(all\) or in \[3, 10\]"):
+        explorers.resolved(get_protocol("dmmgan"), H36M_17)
     distinct = RunConfig.from_dict({"train": {"multimodal_match": "distinct", "multimodal_futures": 10}})
     with pytest.raises(ConfigError, match="multimodal_futures must be at most 9 for N = 10"):
         distinct.resolved(get_protocol("dmmgan"), H36M_17)

@@ -101,6 +101,10 @@ class TrainConfig:
     # spreads the other N - 1 samples and never pushes Gamma away from the truth; False: the
     # paper's search over all N.
     similarity_excludes_best: bool = True
+    # 0: the similarity loss spreads all N samples (the paper). k in [2, N): only the last k;
+    # the first N - k are left to the data terms, as in MMGAN, and aim at the likely futures,
+    # while the last k explore.
+    similarity_samples: int = 0
     # "metric": the best sample Gamma is chosen by the evaluation's distance (the L2 norm of
     # the whole pose vector, summed over frames) and the pose MSE terms are in metres (rescaled
     # by the mean pose variance, so their size stays that of a z-score MSE); "paper": Gamma by
@@ -169,6 +173,8 @@ class TrainConfig:
                      "critic_samples", "multimodal_futures", "multimodal_pool", "pose_prior_poses"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"train.{name} must be >= 1, got {getattr(self, name)}")
+        if self.similarity_samples < 0:
+            raise ConfigError(f"train.similarity_samples must be >= 0, got {self.similarity_samples}")
         if self.minutes < 0:
             raise ConfigError(f"train.minutes must be >= 0, got {self.minutes}")
         if not 0.0 <= self.teacher_forcing_ratio <= 1.0:
@@ -233,6 +239,11 @@ class RunConfig:
                        predicted_frames=protocol.predicted_frames, num_samples=protocol.num_samples,
                        use_pose_for_hip=self.train.variant != "hip-only", parents=skeleton.parents)
         train = self.train
+        if train.method == "dmmgan" and train.similarity_samples and not (
+                2 + train.similarity_excludes_best <= train.similarity_samples <= protocol.num_samples):
+            raise ConfigError(f"similarity_samples must be 0 (all) or in "
+                              f"[{2 + train.similarity_excludes_best}, {protocol.num_samples}] for "
+                              f"N = {protocol.num_samples}, got {train.similarity_samples}")
         if (train.method == "dmmgan" and train.multimodal_match == "distinct"
                 and train.multimodal_weight > 0 and train.multimodal_futures > protocol.num_samples - 1):
             raise ConfigError(f"multimodal_match 'distinct' gives each future its own sample other "

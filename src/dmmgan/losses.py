@@ -170,9 +170,10 @@ def similarity_loss(pred_pose: Tensor, *, epsilon: float | Tensor, variant: str 
       joint. ``epsilon`` is one value.
 
     The pair is chosen without gradient; the loss is the mean over the batch. ``epsilon`` is
-    one threshold (the paper's) or one per joint, ``(J',)``. ``exclude (B,)`` long, when given,
-    leaves one sample of each item out of the pair search (the best one, so that the loss never
-    pushes it away from the truth); it needs ``N >= 3``. ``frame_weights (T,)`` (see
+    one threshold (the paper's) or one per joint, ``(J',)``. ``exclude``, when given, leaves
+    samples out of the pair search: ``(B,)`` long, one sample of each item (the best one, so
+    that the loss never pushes it away from the truth), or a ``(B, N)`` bool mask; at least
+    two samples of each item must be left in. ``frame_weights (T,)`` (see
     :func:`horizon_weights`) weigh each frame's distances (for ``"sequence"``, its squared
     distances); ``None`` is all 1.
 
@@ -185,8 +186,10 @@ def similarity_loss(pred_pose: Tensor, *, epsilon: float | Tensor, variant: str 
     batch, samples = pred_pose.shape[:2]
     if samples < 2:
         raise ValueError(f"similarity_loss needs at least 2 samples, got {samples}")
-    if exclude is not None and samples < 3:
-        raise ValueError(f"similarity_loss with exclude needs at least 3 samples, got {samples}")
+    if exclude is not None:
+        exclude = _sample_mask(exclude, batch, samples)
+        if (samples - exclude.sum(dim=1)).min() < 2:
+            raise ValueError("similarity_loss needs at least 2 samples of each item left in")
     if variant == "sequence":
         return _sequence_similarity(pred_pose, epsilon=epsilon, exclude=exclude,
                                     frame_weights=frame_weights)
@@ -200,9 +203,7 @@ def similarity_loss(pred_pose: Tensor, *, epsilon: float | Tensor, variant: str 
         )
         pair_distance.diagonal(dim1=1, dim2=2).fill_(float("inf"))  # exclude g1 == g2
         if exclude is not None:
-            items = torch.arange(batch, device=pred_pose.device)
-            pair_distance[items, exclude] = float("inf")
-            pair_distance[items, :, exclude] = float("inf")
+            pair_distance.masked_fill_(exclude[:, :, None] | exclude[:, None, :], float("inf"))
         closest = pair_distance.flatten(1).argmin(dim=1)  # (B,) into the N * N grid
     rows = torch.arange(batch, device=pred_pose.device)
     first = pred_pose[rows, closest // samples]  # (B, T, J', 3)
@@ -247,11 +248,20 @@ def _sequence_similarity(pred_pose: Tensor, *, epsilon: float | Tensor, exclude:
     distance = _pairwise_distances(flat.reshape(batch, samples, -1))  # (B, N, N)
     keep = torch.ones(batch, samples, samples, dtype=torch.bool, device=pred_pose.device).triu(1)
     if exclude is not None:
-        items = torch.arange(batch, device=pred_pose.device)
-        keep[items, exclude] = False
-        keep[items, :, exclude] = False
+        keep &= ~(exclude[:, :, None] | exclude[:, None, :])
     hinge = F.relu(epsilon - distance).pow(2)
     return (hinge * keep).sum(dim=(1, 2)).div(keep.sum(dim=(1, 2))).mean()
+
+
+def _sample_mask(exclude: Tensor, batch: int, samples: int) -> Tensor:
+    """``exclude``: ``(B,)`` long sample indices or a ``(B, N)`` bool mask -> ``(B, N)`` bool."""
+    if exclude.dtype == torch.bool:
+        if exclude.shape != (batch, samples):
+            raise ValueError(f"an exclude mask must have shape {(batch, samples)}, got {tuple(exclude.shape)}")
+        return exclude
+    if exclude.shape != (batch,):
+        raise ValueError(f"exclude indices must have shape ({batch},), got {tuple(exclude.shape)}")
+    return F.one_hot(exclude, samples).bool()
 
 
 def _pairwise_distances(flat: Tensor) -> Tensor:

@@ -407,7 +407,7 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
         if cfg.uses_similarity and trainer.state.step < cfg.similarity_fraction * cfg.steps:
             terms["similarity"] = losses.similarity_loss(
                 metres.unflatten(-1, (-1, 3)), epsilon=similarity_thresholds(trainer),
-                variant=cfg.similarity_variant, exclude=best if cfg.similarity_excludes_best else None,
+                variant=cfg.similarity_variant, exclude=similarity_excluded(trainer, best),
                 frame_weights=losses.horizon_weights(metres.shape[2], cfg.similarity_horizon,
                                                      device=metres.device))
             factors["similarity"] = cfg.similarity_weight
@@ -424,6 +424,21 @@ def onset_margin(windows: WindowSet, *, seed: int, size: int = 20_000) -> float:
     poses = torch.from_numpy(pose_vectors(windows.gather(np.sort(chosen))[:, t_obs - 2:t_obs + 1]))
     change = losses.onset_accelerations(poses[:, 2], poses[:, 1], poses[:, 0])
     return float(np.percentile(change.numpy(), 95))
+
+
+def similarity_excluded(trainer: Trainer, best: torch.Tensor) -> torch.Tensor | None:
+    """The samples ``(B, N)`` bool that the similarity loss leaves alone: the first
+    ``N - similarity_samples`` (when set), and the best one ``best (B,)`` unless the config
+    says otherwise; ``None`` when none is."""
+    cfg, num_samples = trainer.config.train, trainer.config.model.num_samples
+    spared = num_samples - cfg.similarity_samples if cfg.similarity_samples else 0
+    if spared == 0 and not cfg.similarity_excludes_best:
+        return None
+    mask = torch.zeros(len(best), num_samples, dtype=torch.bool, device=best.device)
+    mask[:, :spared] = True
+    if cfg.similarity_excludes_best:
+        mask[torch.arange(len(best), device=best.device), best] = True
+    return mask
 
 
 def similarity_thresholds(trainer: Trainer) -> float | torch.Tensor:
