@@ -238,6 +238,27 @@ def test_dmmgan_step_uses_the_multimodal_term_and_keeps_bone_lengths(synthetic_a
     assert "multimodal" not in values and values["bone"] > 0
 
 
+def test_similarity_samples_and_distinct_matches_in_a_step(synthetic_archive):
+    from dmmgan.train import build_trainer, dmmgan_step, make_batch, similarity_excluded
+    from dmmgan.windows import make_windows
+
+    protocol = get_protocol("dmmgan")
+    windows = make_windows(synthetic_archive, protocol, "train")
+    config = RunConfig.from_dict({"train": {"batch_size": 8, "multimodal_pool": 2000, "similarity_samples": 4,
+                                            "multimodal_match": "distinct", "multimodal_futures": 9}})
+    trainer = build_trainer(config, protocol, synthetic_archive, windows)
+    best = torch.tensor([0, 9, 7, 2, 6, 6, 1, 8])
+    mask = similarity_excluded(trainer, best)
+    assert mask[:, :6].all() and mask.sum(1).tolist() == [6, 7, 7, 6, 7, 7, 6, 7]
+    assert mask[torch.arange(8), best].all()
+    values = dmmgan_step(trainer, make_batch(trainer, windows))
+    assert all(np.isfinite(value) for value in values.values()) and values["multimodal"] > 0
+    trainer.config.train.similarity_excludes_best = False
+    assert similarity_excluded(trainer, best).sum().item() == 8 * 6
+    trainer.config.train.similarity_samples = 0
+    assert similarity_excluded(trainer, best) is None
+
+
 def test_pose_prior_costs_nothing_for_real_poses_and_pulls_broken_ones(synthetic_archive):
     from dmmgan.metrics import canonical_poses
     from dmmgan.pose_prior import PosePrior, canonical_pose_tensor
