@@ -254,6 +254,10 @@ def test_json_report(saved_run) -> None:
     assert report["useful_samples"] == [1.0] + [0.0] * 9 and report["metrics"]["effective_samples"] == 1.0
     assert len(report["implausible_per_sample@2s"]) == 10 and set(report["implausible_cut"]) == {"1s", "2s"}
     assert set(report["off_floor_cut"]) == {"1s", "2s"}
+    # The samples are one future: each sample's off-floor share is the whole share.
+    for horizon in ("1s", "2s"):
+        assert report[f"off_floor_per_sample@{horizon}"] == pytest.approx(
+            [report["metrics"][f"off_floor@{horizon}"]] * 10, abs=1e-9)
     # At 10 FPS, 2 s is the last predicted frame: de@2s is the FDE.
     assert report["metrics"]["de@2s"] == pytest.approx(report["metrics"]["fde"], abs=1e-9)
 

@@ -147,7 +147,8 @@ def evaluate(predict: PredictFn, windows: WindowSet, *, batch_size: int = 64,
     (N > 1). When ``windows`` has a skeleton, the metrics include ``limb_stretch`` and
     ``limb_jitter``. With ``realism_reference``, canonical training poses ``(R, D)``
     (:func:`realism_reference`), they include ``realism@Hs`` and ``implausible@Hs`` at 1 s and
-    2 s, and the report has ``"implausible_cut"`` and ``"implausible_per_sample@2s"``.
+    2 s, and the report has ``"implausible_cut"`` and ``"implausible_per_sample@2s"``. The
+    report has ``"off_floor_per_sample@Hs"``, each sample's off-floor share, at each horizon.
     """
     if not isinstance(batch_size, int) or batch_size < 1:
         raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
@@ -225,8 +226,10 @@ def evaluate(predict: PredictFn, windows: WindowSet, *, batch_size: int = 64,
     for seconds, frame in floor_frames.items():
         # As for the implausible share: the cut is the truth's 95th percentile at that horizon.
         cut = float(np.percentile(metrics.floor_offsets(future[:, frame], floor), IMPLAUSIBLE_PERCENTILE))
-        values[f"off_floor@{seconds:g}s"] = metrics.implausible_share(np.concatenate(off_floor[seconds]), cut)
+        offsets = np.concatenate(off_floor[seconds])  # (W, N)
+        values[f"off_floor@{seconds:g}s"] = metrics.implausible_share(offsets, cut)
         extras["off_floor_cut"][f"{seconds:g}s"] = cut
+        extras[f"off_floor_per_sample@{seconds:g}s"] = (offsets > cut).mean(0).tolist()
     # The share of samples whose first step is larger than 95% of the true futures' first steps.
     jump_cut = float(np.percentile(metrics.onset_steps(group_pose[:, None], last_pose), IMPLAUSIBLE_PERCENTILE))
     values["jump"] = metrics.implausible_share(np.concatenate(onsets), jump_cut)
