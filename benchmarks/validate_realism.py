@@ -42,8 +42,8 @@ def main() -> None:
         print(json.dumps({"checkpoint": path, "step": content["state"]["step"],
                           **{k: round(report["metrics"][k], 4) for k in keep if k in report["metrics"]},
                           "useful_samples": [round(x, 3) for x in report.get("useful_samples", [])],
-                          "implausible_per_sample@2s": [round(x, 3) for x in
-                                                        report.get("implausible_per_sample@2s", [])]}))
+                          **{key: [round(x, 3) for x in report.get(key, [])]
+                             for key in ("implausible_per_sample@2s", "off_floor_per_sample@2s")}}))
 
 
 if __name__ == "__main__":

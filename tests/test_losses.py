@@ -359,3 +359,24 @@ def test_sequence_similarity_is_a_hinge_on_every_pair_of_whole_sequences() -> No
     assert pred.grad[0, 1, 0, 0, 0] > 0 > pred.grad[0, 2, 0, 0, 0]  # descent pushes them apart
     with pytest.raises(ValueError, match="one epsilon"):
         similarity_loss(pred, epsilon=torch.tensor([1.0, 2.0]), variant="sequence")
+
+
+def test_floor_loss_costs_nothing_on_the_floor_and_pulls_a_floating_body_down() -> None:
+    from dmmgan.losses import floor_loss
+
+    # One item, two samples, one frame, two non-root joints; the floor 0.9 m below the hip.
+    floor = torch.tensor([-0.9])
+    pose_height = torch.tensor([[[[-0.9, -0.5]], [[-0.5, -0.3]]]], requires_grad=True)  # (1, 2, 1, 2)
+    hip_height = torch.zeros(1, 2, 1, requires_grad=True)
+    loss = floor_loss(hip_height, pose_height, floor, margin=0.1)
+    # Sample 0 stands on the floor; sample 1's lowest joint is 0.4 m above it: (0.4 - 0.1)^2 / 2.
+    torch.testing.assert_close(loss, torch.tensor(0.3 ** 2 / 2))
+    loss.backward()
+    assert pose_height.grad[0, 0].abs().max() == 0 and hip_height.grad[0, 0].abs().max() == 0
+    assert pose_height.grad[0, 1, 0, 0] > 0 and hip_height.grad[0, 1, 0] > 0  # descent lowers both
+    assert pose_height.grad[0, 1, 0, 1] == 0  # only the lowest joint is pulled
+    # A body whose joints are all above its hip (lying, upside down) rests on its hip; sinking
+    # into the floor costs as much as floating above it.
+    assert floor_loss(torch.tensor([[[-0.9]]]), torch.tensor([[[[0.2, 0.1]]]]), floor, margin=0.1).item() == 0.0
+    sunk = floor_loss(torch.zeros(1, 1, 1), torch.tensor([[[[-1.3, -0.5]]]]), floor, margin=0.1)
+    assert sunk.item() == pytest.approx(0.3 ** 2)

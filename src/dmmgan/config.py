@@ -134,6 +134,12 @@ class TrainConfig:
     # frame beyond the 95th percentile of the true futures' pays the squared excess (metres),
     # times onset_weight, so that no future leaps away from its history.
     onset_weight: float = 8.0
+    # Floor prior (losses.floor_loss): every sample's lowest joint farther from its window's
+    # floor than the 95th percentile of the true futures' (at any future frame) pays the
+    # squared excess (metres), times floor_weight. It is taken on the samples whose hips a
+    # step rolls out anyway (the best one and the critic's critic_samples random ones), so it
+    # costs nothing and reaches every sample over the steps. 0: off.
+    floor_weight: float = 0.0
     # Rotating each training window about the vertical axis by a random angle.
     augment_rotation: bool = False
     log_every: int = 50
@@ -166,7 +172,8 @@ class TrainConfig:
                               f"{', '.join(MULTIMODAL_MATCHES)}")
         if self.pose_loss not in POSE_LOSSES:
             raise ConfigError(f"unknown pose_loss {self.pose_loss!r}; valid: {', '.join(POSE_LOSSES)}")
-        for name in ("multimodal_weight", "multimodal_threshold", "pose_prior_weight", "onset_weight"):
+        for name in ("multimodal_weight", "multimodal_threshold", "pose_prior_weight", "onset_weight",
+                     "floor_weight"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"train.{name} must be >= 0, got {getattr(self, name)}")
         for name in ("steps", "batch_size", "log_every", "validate_every", "checkpoint_every",

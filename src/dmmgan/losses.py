@@ -236,6 +236,19 @@ def onset_loss(first: Tensor, last: Tensor, previous: Tensor, *, margin: float) 
     return F.relu(change - margin).pow(2).mean()
 
 
+def floor_loss(hip_height: Tensor, pose_height: Tensor, floor: Tensor, *, margin: float) -> Tensor:
+    """Floor prior: every sample's lowest joint stays on its window's floor.
+
+    ``L = mean relu(|min(0, min_j z_j) + z_hip - floor| - margin)^2`` over items, samples and
+    frames, with ``margin`` the 95th percentile of the same distance for true futures
+    (:func:`dmmgan.metrics.floor_offsets`' quantity, which the ``floor@Hs`` metric cuts): real
+    contact costs nothing; a crouch held at standing height, whose feet leave the floor, pays.
+    hip_height ``(B, N, T)`` and floor ``(B,)`` relative to the last observed hip, pose_height
+    ``(B, N, T, J')`` the non-root joints' heights above the hip, metres -> scalar."""
+    lowest = hip_height + pose_height.min(dim=-1).values.clamp_max(0.0)  # (B, N, T)
+    return F.relu((lowest - floor[:, None, None]).abs() - margin).pow(2).mean()
+
+
 def _sequence_similarity(pred_pose: Tensor, *, epsilon: float | Tensor, exclude: Tensor | None,
                          frame_weights: Tensor | None) -> Tensor:
     """:func:`similarity_loss`'s ``"sequence"`` variant. pred_pose ``(B, N, T, J', 3)`` -> scalar."""

@@ -52,6 +52,7 @@ from dmmgan.distributed import (Processes, average_gradients, average_values, ba
                                 broadcast_modules, broadcast_value, gather, mean_count)
 from dmmgan.evaluate import evaluate
 from dmmgan.methods import build_model
+from dmmgan.metrics import floor_height, floor_offsets
 from dmmgan.model import Critic
 from dmmgan.multimodal import MultimodalPool
 from dmmgan.pose_prior import PosePrior
@@ -153,6 +154,8 @@ class Trainer:
             self.prior = PosePrior.build(self.train_windows, size=cfg.pose_prior_poses).to(self.device)
         self.onset_margin = (onset_margin(self.train_windows, seed=cfg.seed)
                              if dmmgan and cfg.onset_weight > 0 else None)
+        self.floor_margin = (floor_margin(self.train_windows, seed=cfg.seed)
+                             if dmmgan and cfg.floor_weight > 0 else None)
 
 
 def _networks(config: RunConfig, device: torch.device) -> tuple[
@@ -293,7 +296,15 @@ def make_batch(trainer: Trainer, windows: WindowSet) -> dict[str, torch.Tensor]:
     future = motion[:, t_obs:]
     return {"observed_pose": pose[:, :t_obs], "observed_hip": hip[:, :t_obs],
             "future_pose": pose[:, t_obs:], "future_hip": hip[:, t_obs:],
-            "future_joints": future - future[:, :, :1], "window": indices}
+            "future_joints": future - future[:, :, :1], "window": indices,
+            "floor": window_floors(motion[:, :t_obs])}
+
+
+def window_floors(observed: torch.Tensor) -> torch.Tensor:
+    """``observed (B, T_obs, J, 3)`` global joints -> each window's floor ``(B,)`` (the median
+    over the frames of the lowest joint's height, as :func:`dmmgan.metrics.floor_height`),
+    relative to the hip at the last observed frame."""
+    return observed[..., 2].min(dim=-1).values.median(dim=-1).values - observed[:, -1, 0, 2]
 
 
 def _update(trainer: Trainer, name: str, terms: dict[str, torch.Tensor], weights: dict[str, float],
@@ -404,6 +415,14 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
             terms["onset"] = losses.onset_loss(metres[:, :, 0], observed[:, 1], observed[:, 0],
                                                margin=trainer.onset_margin)
             factors["onset"] = cfg.onset_weight
+        if trainer.floor_margin is not None:
+            # The samples whose hips the step rolled out: the best one and the critic's random
+            # ones, so that over the steps every sample's body, and the hip module, learn it.
+            hip_height = hip[:, :-1, :, 2] * stats["hip_std"][2] + stats["hip_mean"][2]  # (B, 1 + k, T)
+            pose_height = torch.cat([metres[rows, best][:, None], metres[rows[:, None], chosen]], 1)[..., 2::3]
+            terms["floor"] = losses.floor_loss(hip_height, pose_height, batch["floor"],
+                                               margin=trainer.floor_margin)
+            factors["floor"] = cfg.floor_weight
         if cfg.uses_similarity and trainer.state.step < cfg.similarity_fraction * cfg.steps:
             terms["similarity"] = losses.similarity_loss(
                 metres.unflatten(-1, (-1, 3)), epsilon=similarity_thresholds(trainer),
@@ -414,6 +433,16 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
         terms = {key: value.float() for key, value in terms.items()}
     values = _update(trainer, "generator", terms, factors, trainer.state.step / cfg.steps)
     return {**values, "critic": critic_loss.item(), "penalty": penalty.item()}
+
+
+def floor_margin(windows: WindowSet, *, seed: int, size: int = 20_000) -> float:
+    """The 95th percentile of the true futures' lowest-joint distance from the floor, over every
+    future frame of up to ``size`` random windows (:func:`dmmgan.metrics.floor_offsets`)."""
+    chosen = np.sort(np.random.default_rng(seed).permutation(len(windows))[:size])
+    motion = windows.gather(chosen)
+    t_obs = windows.protocol.observed_frames
+    offsets = floor_offsets(motion[:, t_obs:], floor_height(motion[:, :t_obs]))
+    return float(np.percentile(offsets, 95))
 
 
 def onset_margin(windows: WindowSet, *, seed: int, size: int = 20_000) -> float:
