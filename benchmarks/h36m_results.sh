@@ -31,6 +31,16 @@ train_both() {  # protocol config out: one run, two gloo processes of one thread
 }
 
 mkdir -p "$runs/results"
+# Session 8 (issue 9): distinct multimodal matches (stopped after step 1,000 in session 8;
+# validation only), likely samples and explorers at 0.3 and 0.4 m, then with separate
+# generators (the row), then with the floor prior.
+train_both dmmgan h36m-ab-distinct-multimodal h36m-ab-distinct-multimodal
+for name in h36m-dmmgan-v8-2proc h36m-dmmgan-v8b-2proc h36m-dmmgan-v8c-2proc h36m-dmmgan-v8d-2proc; do
+    train_both dmmgan $name $name
+done
+for name in h36m-dmmgan-v8c-2proc h36m-dmmgan-v8d-2proc; do
+    $dmmgan evaluate --checkpoint "$runs/$name/best.pt" --data "$data" --json "$runs/results/s8-$name.json"
+done
 # Session 7: the 10 FPS DMMGAN for the dlow protocol at epsilon 0.15 on both cores, for the
 # issue's 90 minutes less evaluation.
 train_both dlow-10fps h36m-dlow10-dmmgan-s7 h36m-dlow10-dmmgan-s7

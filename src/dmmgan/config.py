@@ -45,8 +45,10 @@ class ConfigError(ValueError):
 
 @dataclass
 class TrainConfig:
-    """The training loop's knobs. Defaults are the ones the reported runs used, except for the
-    budget (steps, minutes) and threads, which ``benchmarks/configs/*.toml`` set per run.
+    """The training loop's knobs. Defaults are those of session 5's DMMGAN, except for the
+    budget (steps, minutes) and threads, which ``benchmarks/configs/*.toml`` set per run; the
+    session-8 row (``h36m-dmmgan-v8c-2proc.toml``) also sets ``similarity_samples``,
+    ``similarity_epsilon`` and ``[model] share_generators`` (docs/MODEL.md).
 
     The loss weights below are DMMGAN's; DLow and STPOTR keep theirs in their ``[model]``
     config, and use the budget, batch, learning rate, clipping and schedule from here."""
