@@ -262,19 +262,19 @@ def test_similarity_samples_and_distinct_matches_in_a_step(synthetic_archive):
 
 def test_floor_prior_in_a_step(synthetic_archive):
     from dmmgan.metrics import floor_height
-    from dmmgan.train import build_trainer, dmmgan_step, floor_margin, make_batch, window_floors
+    from dmmgan.train import build_trainer, dmmgan_step, floor_margin, make_batch
     from dmmgan.windows import make_windows
 
     protocol = get_protocol("dmmgan")
     windows = make_windows(synthetic_archive, protocol, "train")
-    motion = windows.gather(np.arange(0, len(windows), 50))
     t_obs = protocol.observed_frames
-    floors = window_floors(torch.from_numpy(motion[:, :t_obs])).numpy()
-    np.testing.assert_allclose(floors, floor_height(motion[:, :t_obs]) - motion[:, t_obs - 1, 0, 2], atol=1e-6)
     assert 0 <= floor_margin(windows, seed=0) < 0.05  # the synthetic bodies keep their feet down
     config = RunConfig.from_dict({"train": {"batch_size": 8, "multimodal_pool": 2000, "floor_weight": 8.0}})
     trainer = build_trainer(config, protocol, synthetic_archive, windows)
     batch = make_batch(trainer, windows)
+    motion = windows.gather(batch["window"].numpy())
+    np.testing.assert_allclose(batch["floor"].numpy(),
+                               floor_height(motion[:, :t_obs]) - motion[:, t_obs - 1, 0, 2], atol=1e-6)
     assert batch["floor"].shape == (8,) and (batch["floor"] < -0.2).all()  # the floor is below the hip
     values = dmmgan_step(trainer, batch)
     assert np.isfinite(values["floor"]) and values["floor"] >= 0

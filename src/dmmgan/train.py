@@ -280,13 +280,17 @@ def _uniform(trainer: Trainer, *shape: int) -> torch.Tensor:
 def make_batch(trainer: Trainer, windows: WindowSet) -> dict[str, torch.Tensor]:
     """A random batch, normalised: ``observed_pose (B, T_obs, P)``, ``observed_hip (B, T_obs, 3)``,
     ``future_pose (B, T_pred, P)``, ``future_hip (B, T_pred, 3)``, ``future_joints
-    (B, T_pred, J, 3)`` hip-relative in metres (root row zero), and the windows' indices
-    ``window (B,)``. ``B`` is this process's share of ``train.batch_size`` (all of it in one
+    (B, T_pred, J, 3)`` hip-relative in metres (root row zero), the windows' indices
+    ``window (B,)`` and their floors ``floor (B,)``, metres relative to the last observed hip. ``B`` is this process's share of ``train.batch_size`` (all of it in one
     process)."""
     train, t_obs = trainer.config.train, trainer.protocol.observed_frames
     indices = batch_draw(trainer, lambda size: torch.randint(len(windows), size,
                                                              generator=trainer.sampler))
-    motion = torch.from_numpy(windows.gather(indices.cpu().numpy())).to(trainer.device)  # (B, T, J, 3)
+    gathered = windows.gather(indices.cpu().numpy())  # (B, T, J, 3)
+    # Each window's floor as the floor@Hs metric has it, below the last observed hip; a turn
+    # about the vertical (augment_rotation) leaves heights as they are.
+    floor = floor_height(gathered[:, :t_obs]) - gathered[:, t_obs - 1, 0, 2]  # (B,)
+    motion = torch.from_numpy(gathered).to(trainer.device)
     if train.augment_rotation:
         angle = _uniform(trainer) * 2 * math.pi
         cos, sin, zero, one = angle.cos(), angle.sin(), torch.zeros_like(angle), torch.ones_like(angle)
@@ -297,14 +301,7 @@ def make_batch(trainer: Trainer, windows: WindowSet) -> dict[str, torch.Tensor]:
     return {"observed_pose": pose[:, :t_obs], "observed_hip": hip[:, :t_obs],
             "future_pose": pose[:, t_obs:], "future_hip": hip[:, t_obs:],
             "future_joints": future - future[:, :, :1], "window": indices,
-            "floor": window_floors(motion[:, :t_obs])}
-
-
-def window_floors(observed: torch.Tensor) -> torch.Tensor:
-    """``observed (B, T_obs, J, 3)`` global joints -> each window's floor ``(B,)`` (the median
-    over the frames of the lowest joint's height, as :func:`dmmgan.metrics.floor_height`),
-    relative to the hip at the last observed frame."""
-    return observed[..., 2].min(dim=-1).values.median(dim=-1).values - observed[:, -1, 0, 2]
+            "floor": torch.from_numpy(floor).to(trainer.device, torch.float32)}
 
 
 def _update(trainer: Trainer, name: str, terms: dict[str, torch.Tensor], weights: dict[str, float],
