@@ -269,6 +269,9 @@ def test_distinct_matches_give_each_future_its_own_sample_other_than_the_best() 
     distance = (torch.tensor([0.9, 1.1, 5.0])[:, None] - torch.arange(4.0)[None]).abs()[None]  # (1, 3, 4)
     valid = torch.tensor([[True, True, False]])
     assert nearest_matches(distance).tolist() == [[1, 1, 3]]  # both valid ones pick sample 1
+    # Among the explorers 2 and 3 only: the two near 1 go to 2, the far one to 3.
+    explorers = torch.tensor([False, False, True, True])
+    assert nearest_matches(distance, explorers).tolist() == [[2, 2, 3]]
     assert distinct_matches(distance, valid).tolist() == [[0, 1, 3]]  # least total: 0.9 + 0.1
     # Sample 1 is the best one: the two futures go to 0 and 2.
     assert distinct_matches(distance, valid, exclude=torch.tensor([1])).tolist() == [[0, 2, 3]]

@@ -131,6 +131,9 @@ def test_configs_reject_unknown_and_derived_keys(tmp_path):
     explorers = RunConfig.from_dict({"train": {"similarity_samples": 2}})
     with pytest.raises(ConfigError, match=r"similarity_samples must be 0 \(all\) or in \[3, 10\]"):
         explorers.resolved(get_protocol("dmmgan"), H36M_17)
+    lonely = RunConfig.from_dict({"train": {"multimodal_match": "explorers"}})
+    with pytest.raises(ConfigError, match="set similarity_samples too"):
+        lonely.resolved(get_protocol("dmmgan"), H36M_17)
     distinct = RunConfig.from_dict({"train": {"multimodal_match": "distinct", "multimodal_futures": 10}})
     with pytest.raises(ConfigError, match="multimodal_futures must be at most 9 for N = 10"):
         distinct.resolved(get_protocol("dmmgan"), H36M_17)
@@ -239,7 +242,7 @@ def test_dmmgan_step_uses_the_multimodal_term_and_keeps_bone_lengths(synthetic_a
 
 
 def test_similarity_samples_and_distinct_matches_in_a_step(synthetic_archive):
-    from dmmgan.train import build_trainer, dmmgan_step, make_batch, similarity_excluded
+    from dmmgan.train import build_trainer, dmmgan_step, make_batch, multimodal_matches, similarity_excluded
     from dmmgan.windows import make_windows
 
     protocol = get_protocol("dmmgan")
@@ -254,6 +257,12 @@ def test_similarity_samples_and_distinct_matches_in_a_step(synthetic_archive):
     values = dmmgan_step(trainer, make_batch(trainer, windows))
     assert all(np.isfinite(value) for value in values.values()) and values["multimodal"] > 0
     assert "floor" not in values  # off by default
+    trainer.config.train.multimodal_match = "explorers"
+    distance = torch.rand(8, 3, 10)
+    match = multimodal_matches(trainer, distance, torch.ones(8, 3, dtype=torch.bool), best)
+    assert (match >= 6).all() and torch.equal(match, distance[..., 6:].argmin(-1) + 6)
+    values = dmmgan_step(trainer, make_batch(trainer, windows))
+    assert np.isfinite(values["multimodal"]) and values["multimodal"] > 0
     trainer.config.train.similarity_excludes_best = False
     assert similarity_excluded(trainer, best).sum().item() == 8 * 6
     trainer.config.train.similarity_samples = 0

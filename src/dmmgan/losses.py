@@ -104,9 +104,12 @@ def multimodal_loss(pred: Tensor, futures: Tensor, valid: Tensor, *, match: Tens
     return (per_future * valid).sum() / count
 
 
-def nearest_matches(distance: Tensor) -> Tensor:
-    """Each future's nearest sample (DLow's and GSPS's rule; several futures may share one):
+def nearest_matches(distance: Tensor, allowed: Tensor | None = None) -> Tensor:
+    """Each future's nearest sample (DLow's and GSPS's rule; several futures may share one),
+    among the samples where ``allowed (N,)`` bool (all when ``None``):
     ``distance (B, K, N)`` -> ``(B, K)`` long."""
+    if allowed is not None:
+        distance = distance.masked_fill(~allowed, float("inf"))
     return distance.argmin(dim=-1)
 
 

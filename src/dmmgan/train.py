@@ -396,8 +396,7 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
             with torch.no_grad():
                 distance = losses.metric_distance(
                     metres[:, None], (futures * stats["pose_std"] + stats["pose_mean"])[:, :, None])
-                match = (losses.distinct_matches(distance, valid, exclude=best)
-                         if cfg.multimodal_match == "distinct" else losses.nearest_matches(distance))
+                match = multimodal_matches(trainer, distance, valid, best)
             # The mean over the whole batch's valid futures, in every process.
             count = mean_count(valid.sum(), trainer.processes) if trainer.processes.distributed else None
             terms["multimodal"] = losses.multimodal_loss(pose, futures, valid, match=match,
@@ -450,6 +449,19 @@ def onset_margin(windows: WindowSet, *, seed: int, size: int = 20_000) -> float:
     poses = torch.from_numpy(pose_vectors(windows.gather(np.sort(chosen))[:, t_obs - 2:t_obs + 1]))
     change = losses.onset_accelerations(poses[:, 2], poses[:, 1], poses[:, 0])
     return float(np.percentile(change.numpy(), 95))
+
+
+def multimodal_matches(trainer: Trainer, distance: torch.Tensor, valid: torch.Tensor,
+                       best: torch.Tensor) -> torch.Tensor:
+    """The sample ``(B, K)`` long that each pseudo future pulls, by the config's rule, from
+    ``distance (B, K, N)``, ``valid (B, K)`` bool and the best samples ``best (B,)``."""
+    cfg, num_samples = trainer.config.train, trainer.config.model.num_samples
+    if cfg.multimodal_match == "distinct":
+        return losses.distinct_matches(distance, valid, exclude=best)
+    allowed = None
+    if cfg.multimodal_match == "explorers":
+        allowed = torch.arange(num_samples, device=distance.device) >= num_samples - cfg.similarity_samples
+    return losses.nearest_matches(distance, allowed)
 
 
 def similarity_excluded(trainer: Trainer, best: torch.Tensor) -> torch.Tensor | None:
