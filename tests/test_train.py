@@ -263,6 +263,12 @@ def test_similarity_samples_and_distinct_matches_in_a_step(synthetic_archive):
     assert (match >= 6).all() and torch.equal(match, distance[..., 6:].argmin(-1) + 6)
     values = dmmgan_step(trainer, make_batch(trainer, windows))
     assert np.isfinite(values["multimodal"]) and values["multimodal"] > 0
+    trainer.config.train.multimodal_match = "nearest-and-explorers"
+    both = multimodal_matches(trainer, distance, torch.ones(8, 3, dtype=torch.bool), best)
+    assert both.shape == (8, 6) and torch.equal(both[:, 3:], match)
+    assert torch.equal(both[:, :3], distance.argmin(-1))
+    values = dmmgan_step(trainer, make_batch(trainer, windows))
+    assert np.isfinite(values["multimodal"]) and values["multimodal"] > 0
     trainer.config.train.similarity_excludes_best = False
     assert similarity_excluded(trainer, best).sum().item() == 8 * 6
     trainer.config.train.similarity_samples = 0

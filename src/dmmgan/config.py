@@ -36,7 +36,7 @@ DERIVED_MODEL_FIELDS = ("num_joints", "observed_frames", "predicted_frames", "nu
                         "use_pose_for_hip", "parents")
 POSE_LOSSES = ("metric", "paper")
 SIMILARITY_SCALES = ("joint", "uniform")
-MULTIMODAL_MATCHES = ("nearest", "distinct", "explorers")
+MULTIMODAL_MATCHES = ("nearest", "distinct", "explorers", "nearest-and-explorers")
 
 
 class ConfigError(ValueError):
@@ -123,7 +123,8 @@ class TrainConfig:
     # than Gamma (the assignment of least total distance), so that up to N - 1 samples get
     # one; it needs multimodal_futures <= N - 1; "explorers", each to its nearest explorer
     # (one of the last similarity_samples samples, which must be set), so that the samples
-    # the similarity loss spreads are also pulled to futures that happen.
+    # the similarity loss spreads are also pulled to futures that happen; "nearest-and-explorers",
+    # each pulls both its nearest sample and its nearest explorer (the mean over the 2K pulls).
     multimodal_match: str = "nearest"
     multimodal_weight: float = 0.5
     multimodal_threshold: float = 0.5
@@ -261,10 +262,10 @@ class RunConfig:
                               f"than the best one: multimodal_futures must be at most "
                               f"{protocol.num_samples - 1} for N = {protocol.num_samples}, got "
                               f"{train.multimodal_futures}")
-        if (train.method == "dmmgan" and train.multimodal_match == "explorers"
+        if (train.method == "dmmgan" and train.multimodal_match in ("explorers", "nearest-and-explorers")
                 and train.multimodal_weight > 0 and not train.similarity_samples):
-            raise ConfigError("multimodal_match 'explorers' matches the futures to the explorers: "
-                              "set similarity_samples too")
+            raise ConfigError(f"multimodal_match {train.multimodal_match!r} matches the futures to "
+                              f"the explorers: set similarity_samples too")
         names = {f.name for f in dataclasses.fields(self.model)}
         model = dataclasses.replace(self.model, **{key: value for key, value in derived.items()
                                                    if key in names})

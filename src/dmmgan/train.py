@@ -396,7 +396,9 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
             with torch.no_grad():
                 distance = losses.metric_distance(
                     metres[:, None], (futures * stats["pose_std"] + stats["pose_mean"])[:, :, None])
-                match = multimodal_matches(trainer, distance, valid, best)
+                match = multimodal_matches(trainer, distance, valid, best)  # (B, K * pulls)
+            pulls = match.shape[1] // futures.shape[1]  # samples each future pulls
+            futures, valid = futures.repeat(1, pulls, 1, 1), valid.repeat(1, pulls)
             # The mean over the whole batch's valid futures, in every process.
             count = mean_count(valid.sum(), trainer.processes) if trainer.processes.distributed else None
             terms["multimodal"] = losses.multimodal_loss(pose, futures, valid, match=match,
@@ -453,15 +455,19 @@ def onset_margin(windows: WindowSet, *, seed: int, size: int = 20_000) -> float:
 
 def multimodal_matches(trainer: Trainer, distance: torch.Tensor, valid: torch.Tensor,
                        best: torch.Tensor) -> torch.Tensor:
-    """The sample ``(B, K)`` long that each pseudo future pulls, by the config's rule, from
-    ``distance (B, K, N)``, ``valid (B, K)`` bool and the best samples ``best (B,)``."""
+    """The samples that the pseudo futures pull, by the config's rule, from ``distance (B, K,
+    N)``, ``valid (B, K)`` bool and the best samples ``best (B,)``: ``(B, K)`` long, future
+    ``k``'s sample; ``(B, 2K)`` for "nearest-and-explorers", its nearest sample at ``k`` and its
+    nearest explorer at ``K + k``."""
     cfg, num_samples = trainer.config.train, trainer.config.model.num_samples
     if cfg.multimodal_match == "distinct":
         return losses.distinct_matches(distance, valid, exclude=best)
-    allowed = None
-    if cfg.multimodal_match == "explorers":
-        allowed = torch.arange(num_samples, device=distance.device) >= num_samples - cfg.similarity_samples
-    return losses.nearest_matches(distance, allowed)
+    nearest = losses.nearest_matches(distance)
+    if cfg.multimodal_match == "nearest":
+        return nearest
+    explorers = losses.nearest_matches(
+        distance, torch.arange(num_samples, device=distance.device) >= num_samples - cfg.similarity_samples)
+    return explorers if cfg.multimodal_match == "explorers" else torch.cat([nearest, explorers], 1)
 
 
 def similarity_excluded(trainer: Trainer, best: torch.Tensor) -> torch.Tensor | None:
