@@ -153,8 +153,6 @@ CONFIGS = {
     "paper-sizes-17-joints": dict(),
     "free-poses": dict(bone_lengths="free"),
     "separate-generators": dict(share_generators=False),
-    # Three chunks of generators (1, 2 and 1 of the 4), as batch-1 predictions roll out.
-    "separate-generators-in-chunks": dict(share_generators=False, chunk_bytes=100_000),
     "hip-only": dict(use_pose_for_hip=False),
 }
 
@@ -162,12 +160,8 @@ CONFIGS = {
 @pytest.mark.parametrize("overrides", CONFIGS.values(), ids=CONFIGS.keys())
 def test_the_rollouts_match_the_step_by_step_reference(overrides: dict) -> None:
     torch.manual_seed(0)
-    overrides = dict(overrides)
-    chunk_bytes = overrides.pop("chunk_bytes", None)
     config = ModelConfig(**SIZES, num_samples=4, parents=H36M_17.parents, **overrides)
     model = DMMGAN(config).eval()
-    if chunk_bytes is not None:
-        model.pose_module.bank.chunk_bytes = chunk_bytes
     generator = torch.Generator().manual_seed(1)
     stats = random_stats(config, generator)
     model.use_statistics(stats)
@@ -267,21 +261,3 @@ def test_the_reference_can_tell_a_changed_rollout_apart() -> None:
         changed = decode_future(*model(observed_pose, observed_hip), torch.zeros(2, 3), stats)
     assert (changed - expected).abs().max() > 10 * TOLERANCE_METRES
 
-
-
-def test_the_bank_rolls_out_few_rows_in_chunks_that_fit_its_bytes(monkeypatch) -> None:
-    from dmmgan.model import GeneratorBank
-
-    bank = GeneratorBank(count=4, pose_dim=48, prior_dim=16, hidden=48)  # 64.5 kB a step each
-    bank.chunk_bytes = 100_000
-    seen = []
-    rollout = GeneratorBank._rollout
-    monkeypatch.setattr(GeneratorBank, "_rollout",
-                        lambda self, chunk, *rest: seen.append(chunk) or rollout(self, chunk, *rest))
-    with torch.no_grad():
-        few = bank(torch.randn(4, 2, 16), torch.randn(4, 2, 48), 5)
-        assert seen == [slice(0, 1), slice(1, 3), slice(3, 4)]
-        seen.clear()
-        bank(torch.randn(4, bank.few_rows + 1, 16), torch.randn(4, bank.few_rows + 1, 48), 5)
-        assert seen == [slice(None)]  # many rows: the products are worth their reading
-    assert few.shape == (4, 2, 5, 48)

@@ -414,13 +414,6 @@ class GeneratorBank(nn.Module):
         self.head_weight = uniform(pose_dim, hidden, fan_in=hidden)
         self.head_bias = uniform(pose_dim, fan_in=hidden)
 
-    # A step reads every generator's weights (2.9 MB at N = 10, H = 128: more than a core's
-    # L2 cache); with a few rows per generator that reading, not the arithmetic, is its cost. The
-    # generators are independent, so then the bank rolls out in chunks of generators whose
-    # weights fit in this many bytes, each chunk over all steps (the same futures, bit for bit).
-    chunk_bytes = 1 << 20
-    few_rows = 4
-
     def forward(
         self,
         prior: Tensor,
@@ -438,56 +431,27 @@ class GeneratorBank(nn.Module):
         :meth:`PoseGenerator.forward`. Returns ``(N, M, steps, P)``.
         """
         groups, rows = prior.shape[:2]
-        per_step = (self.weight_hh[0].numel() + self.head_weight[0].numel()
-                    + self.weight_hh.shape[1] * self.pose_dim) * self.weight_hh.element_size()
-        chunks = min(groups, -(-per_step * groups // self.chunk_bytes)) if rows <= self.few_rows else 1
-        if chunks <= 1:
-            return self._rollout(slice(None), prior, last_pose, steps, teacher, feed_teacher,
-                                 projection, lengths)
-        bounds = [round(groups * k / chunks) for k in range(chunks + 1)]
-
-        def part(tensor: Tensor | None, chunk: slice) -> Tensor | None:
-            return None if tensor is None else tensor[chunk]
-
-        return torch.cat([
-            self._rollout(chunk, prior[chunk], last_pose[chunk], steps, part(teacher, chunk),
-                          part(feed_teacher, chunk), projection, part(lengths, chunk))
-            for chunk in (slice(lo, hi) for lo, hi in zip(bounds, bounds[1:]))])
-
-    def _rollout(self, chunk: slice, prior: Tensor, last_pose: Tensor, steps: int,
-                 teacher: Tensor | None, feed_teacher: Tensor | None,
-                 projection: BodyProjection | None, lengths: Tensor | None) -> Tensor:
-        """:meth:`forward` by the generators ``chunk`` of the bank, given their rows."""
-        init_weight, init_bias = self.init_weight[chunk], self.init_bias[chunk]
-        weight_ih, bias_ih = self.weight_ih[chunk], self.bias_ih[chunk]
-        weight_hh, bias_hh = self.weight_hh[chunk], self.bias_hh[chunk]
-        head_weight, head_bias = self.head_weight[chunk], self.head_bias[chunk]
-        groups, rows = prior.shape[:2]
-        hidden = weight_hh.shape[-1]
-        pose_weight, prior_weight = weight_ih.split(
-            [self.pose_dim, weight_ih.shape[-1] - self.pose_dim], dim=-1)
-        # The steps' weights as (N, in, out) copies: batched products over transposed views
-        # were 1.5 times slower at batch 1 (measured; the stored layout is torch's (out, in)).
-        pose_weight = pose_weight.transpose(1, 2).contiguous()  # (N, P, 3H)
-        weight_hh = weight_hh.transpose(1, 2).contiguous()  # (N, H, 3H)
-        head_weight = head_weight.transpose(1, 2).contiguous()  # (N, H, P)
-        bias_hh = bias_hh[:, None]  # (N, 1, 3H)
-        head_bias = head_bias[:, None]  # (N, 1, P)
+        pose_weight, prior_weight = self.weight_ih.split(
+            [self.pose_dim, self.weight_ih.shape[-1] - self.pose_dim], dim=-1)
+        pose_weight = pose_weight.transpose(1, 2)  # (N, P, 3H)
+        weight_hh = self.weight_hh.transpose(1, 2)  # (N, H, 3H)
+        bias_hh = self.bias_hh[:, None]  # (N, 1, 3H)
+        head_weight = self.head_weight.transpose(1, 2)  # (N, H, P)
+        head_bias = self.head_bias[:, None]  # (N, 1, P)
         # As in PoseGenerator: the prior's share of the input gates is the same every step.
-        prior_gates = torch.baddbmm(bias_ih[:, None], prior, prior_weight.transpose(1, 2))
-        h = torch.tanh(torch.baddbmm(init_bias[:, None], prior,
-                                     init_weight.transpose(1, 2)))  # (N, M, H)
+        prior_gates = torch.baddbmm(self.bias_ih[:, None], prior, prior_weight.transpose(1, 2))
+        h = torch.tanh(torch.baddbmm(self.init_bias[:, None], prior,
+                                     self.init_weight.transpose(1, 2)))  # (N, M, H)
         project = None if projection is None else projection.step(lengths.flatten(0, 1))
         previous = last_pose  # (N, M, P)
         outputs = []
         for t in range(steps):
-            input_gates = torch.baddbmm(prior_gates, previous, pose_weight)  # (N, M, 3H): r, z, n
-            hidden_gates = torch.baddbmm(bias_hh, h, weight_hh)  # (N, M, 3H)
-            reset, update = torch.sigmoid(input_gates[..., :2 * hidden]
-                                          + hidden_gates[..., :2 * hidden]).chunk(2, -1)
-            candidate = torch.tanh(torch.addcmul(input_gates[..., 2 * hidden:], reset,
-                                                 hidden_gates[..., 2 * hidden:]))
-            h = torch.lerp(candidate, h, update)  # torch's GRU: (1 - z) n + z h
+            input_r, input_z, input_n = torch.baddbmm(prior_gates, previous, pose_weight).chunk(3, -1)
+            hidden_r, hidden_z, hidden_n = torch.baddbmm(bias_hh, h, weight_hh).chunk(3, -1)
+            reset = torch.sigmoid(input_r + hidden_r)
+            update = torch.sigmoid(input_z + hidden_z)
+            candidate = torch.tanh(input_n + reset * hidden_n)
+            h = candidate + update * (h - candidate)  # torch's GRU: (1 - z) n + z h
             previous = previous + torch.baddbmm(head_bias, h, head_weight)
             if project is not None:
                 previous = project(previous.flatten(0, 1)).view(groups, rows, -1)
