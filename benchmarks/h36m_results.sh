@@ -31,6 +31,12 @@ train_both() {  # protocol config out: one run, two gloo processes of one thread
 }
 
 mkdir -p "$runs/results"
+# Session 9 (issues 9 and 13): multimodal pseudo futures matched to the explorers (v9a), to
+# both their nearest sample and their nearest explorer (v9b), with the pose prior at 32
+# (v9c), and with generators of width 64 (v9d).
+for name in h36m-dmmgan-v9a-2proc h36m-dmmgan-v9b-2proc h36m-dmmgan-v9c-2proc h36m-dmmgan-v9d-2proc; do
+    train_both dmmgan $name $name
+done
 # Session 8 (issue 9): distinct multimodal matches (stopped after step 1,000 in session 8;
 # validation only), likely samples and explorers at 0.3 and 0.4 m, then with separate
 # generators (the row), then with the floor prior.
