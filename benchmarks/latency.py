@@ -1,12 +1,14 @@
 """How fast is one prediction? Prints a JSON report of CPU latencies and throughputs.
 
     python benchmarks/latency.py [--checkpoint runs/demo/best.pt] [--baseline ../main/src]
+                                 [--baseline-checkpoint runs/OTHER/best.pt]
                                  [--repeats 200] [--rounds 5] [--no-busy] [--no-throughput]
 
 Every figure is measured in a worker process started for the code under test (this checkout's
 ``src``), and, with ``--baseline``, in a second worker for other code (another checkout's
 ``src``, e.g. the ``main`` branch). The workers take turns, ``--rounds`` times for each figure,
-so both see the same load on a shared machine; a figure is the median over all its calls,
+so both see the same load on a shared machine (``--baseline-checkpoint`` gives the second
+worker another checkpoint, to time two models side by side); a figure is the median over all its calls,
 and ``ratio`` is baseline / current (above 1: the current code is faster). The workers run
 without ``OMP_NUM_THREADS``, so "default" means torch's own thread count.
 
@@ -220,14 +222,14 @@ def streaming_call(predictor, motion: np.ndarray) -> Callable[[], object]:
 # --- the parent: starts the workers, takes turns, summarises -----------------------------
 
 class WorkerProcess:
-    def __init__(self, source: Path, args: argparse.Namespace) -> None:
+    def __init__(self, source: Path, args: argparse.Namespace, checkpoint: str | None) -> None:
         env = {name: value for name, value in os.environ.items()
                if name not in ("OMP_NUM_THREADS", "MKL_NUM_THREADS")}
         env["PYTHONPATH"] = str(source)
         command = [sys.executable, __file__, "--worker", "--protocol", args.protocol]
-        if args.checkpoint:
-            command += ["--checkpoint", args.checkpoint]
-        self.source = str(source)
+        if checkpoint:
+            command += ["--checkpoint", checkpoint]
+        self.source, self.checkpoint = str(source), checkpoint
         self.process = subprocess.Popen(command, env=env, stdin=subprocess.PIPE,
                                         stdout=subprocess.PIPE, text=True)
         self.description = self._reply()
@@ -296,6 +298,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--protocol", default="dmmgan", help="without --checkpoint")
     parser.add_argument("--baseline", type=Path,
                         help="another checkout's src folder to time beside this one's, e.g. ../main/src")
+    parser.add_argument("--baseline-checkpoint",
+                        help="another checkpoint to time beside --checkpoint (with --baseline's code, "
+                             "else this checkout's)")
     parser.add_argument("--repeats", type=int, default=200, help="timed calls per latency")
     parser.add_argument("--rounds", type=int, default=5, help="turns the workers take per figure")
     parser.add_argument("--seconds", type=float, default=4.0,
@@ -308,9 +313,10 @@ def main(argv: list[str] | None = None) -> None:
         Worker(args.checkpoint, args.protocol).serve()
         return
 
-    workers = {"current": WorkerProcess(SOURCE, args)}
-    if args.baseline:
-        workers["baseline"] = WorkerProcess(args.baseline.resolve(), args)
+    workers = {"current": WorkerProcess(SOURCE, args, args.checkpoint)}
+    if args.baseline or args.baseline_checkpoint:
+        workers["baseline"] = WorkerProcess((args.baseline or SOURCE).resolve(), args,
+                                            args.baseline_checkpoint or args.checkpoint)
     try:
         description = workers["current"].description
         budget_ms = 1000.0 / description["fps"]
@@ -351,6 +357,7 @@ def main(argv: list[str] | None = None) -> None:
                     "torch_default_threads": description["default_threads"],
                     "load_average_after": [round(value, 2) for value in os.getloadavg()]},
         "code": {label: worker.source for label, worker in workers.items()},
+        "checkpoints": {label: worker.checkpoint for label, worker in workers.items()},
         "repeats": args.repeats, "rounds": args.rounds,
         "note": ("medians over all calls of the interleaved rounds; ratio = baseline / current "
                  "latency, or current / baseline throughput (above 1: current is faster); "
