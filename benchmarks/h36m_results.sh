@@ -37,6 +37,9 @@ mkdir -p "$runs/results"
 for name in h36m-dmmgan-v9a-2proc h36m-dmmgan-v9b-2proc h36m-dmmgan-v9c-2proc h36m-dmmgan-v9d-2proc; do
     train_both dmmgan $name $name
 done
+for name in h36m-dmmgan-v9c-2proc h36m-dmmgan-v9d-2proc; do
+    $dmmgan evaluate --checkpoint "$runs/$name/best.pt" --data "$data" --json "$runs/results/s9-$name.json"
+done
 # Session 8 (issue 9): distinct multimodal matches (stopped after step 1,000 in session 8;
 # validation only), likely samples and explorers at 0.3 and 0.4 m, then with separate
 # generators (the row), then with the floor prior.
