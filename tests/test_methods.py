@@ -209,6 +209,30 @@ def test_train_command_takes_the_method(tmp_path, capsys) -> None:
     assert "no variants" in capsys.readouterr().err
 
 
+def test_demo_command_takes_a_config(tmp_path, capsys, monkeypatch) -> None:
+    import dmmgan.train
+    from dmmgan.cli import main
+
+    chosen = []
+
+    def stop(config, **kwargs):
+        chosen.append(config)
+        raise ValueError("stopped before training")
+
+    monkeypatch.setattr(dmmgan.train, "train", stop)
+    config = tmp_path / "row.toml"
+    config.write_text('[train]\nvariant = "dmmgan"\nsimilarity_samples = 5\n')
+    for argv, variant in ((["--config", str(config)], "dmmgan"), ([], "mmgan"),
+                          (["--config", str(config), "--variant", "hip-only"], "hip-only")):
+        with pytest.raises(SystemExit):
+            main(["demo", "--out", str(tmp_path / "demo"), *argv])
+        assert chosen.pop().train.variant == variant
+    config.write_text("[train]\nsimilarity_sample = 5\n")  # a typo: an unknown key
+    with pytest.raises(SystemExit):
+        main(["demo", "--config", str(config), "--out", str(tmp_path / "demo")])
+    assert "similarity_sample" in capsys.readouterr().err and not chosen
+
+
 @pytest.mark.filterwarnings("ignore:`torch.jit.load` is deprecated:DeprecationWarning")
 @pytest.mark.parametrize("method", ["dlow", "stpotr"])
 def test_torchscript_export(method: str, tmp_path, synthetic_archive) -> None:

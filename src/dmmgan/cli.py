@@ -243,13 +243,14 @@ def _demo(args: argparse.Namespace) -> None:
     from dmmgan.predict import Predictor
     from dmmgan.train import train
 
+    config = RunConfig.load(args.config, variant=args.variant or (None if args.config else "mmgan"))
     archive = load_archive(args.data)
     protocol = get_protocol(dataset_for(archive.skeleton).protocol)
     out = Path(args.out)
     resume = (out / "last.pt").exists()
-    print(f"1/2 training DMMGAN (variant {args.variant}) on {archive.source} for at most {args.minutes:g} minutes "
-          f"({args.steps} steps){' (resuming)' if resume else ''} -> {out}")
-    best = train(None if resume else RunConfig.load(None, variant=args.variant), archive=archive,
+    print(f"1/2 training DMMGAN (variant {config.train.variant}) on {archive.source} for at most "
+          f"{args.minutes:g} minutes ({args.steps} steps){' (resuming)' if resume else ''} -> {out}")
+    best = train(None if resume else config, archive=archive,
                  protocol=protocol, out=out,
                  resume=resume, steps=args.steps, minutes=args.minutes)
     print(f"2/2 evaluating on the test split ({protocol.name} protocol)")
@@ -478,9 +479,12 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", default="runs/demo", help="the run folder (resumed if it holds a run)")
     demo.add_argument("--minutes", type=float, default=4.0, help="training time limit")
     demo.add_argument("--steps", type=int, default=1500, help="training steps limit")
-    demo.add_argument("--variant", choices=list(VARIANTS), default="mmgan",
-                      help="mmgan (no similarity loss): in the demo's few minutes its futures are "
-                           "plausible bodies, DMMGAN's mostly not (docs/RESULTS.md); or dmmgan, hip-only")
+    demo.add_argument("--config", help="a TOML config (docs/MODEL.md), e.g. a benchmarks/configs row; "
+                                       "its budget gives way to --minutes and --steps")
+    demo.add_argument("--variant", choices=list(VARIANTS), default=None,
+                      help="mmgan (no similarity loss, the default without --config): in the demo's few "
+                           "minutes its futures are plausible bodies, DMMGAN's mostly not "
+                           "(docs/RESULTS.md); or dmmgan, hip-only; with --config, the config's unless given")
     demo.add_argument("--no-realism", action="store_true",
                       help="skip the pose realism metrics (which need the training split)")
     demo.set_defaults(run=_demo)
