@@ -281,8 +281,8 @@ def make_batch(trainer: Trainer, windows: WindowSet) -> dict[str, torch.Tensor]:
     """A random batch, normalised: ``observed_pose (B, T_obs, P)``, ``observed_hip (B, T_obs, 3)``,
     ``future_pose (B, T_pred, P)``, ``future_hip (B, T_pred, 3)``, ``future_joints
     (B, T_pred, J, 3)`` hip-relative in metres (root row zero), the windows' indices
-    ``window (B,)`` and their floors ``floor (B,)``, metres relative to the last observed hip. ``B`` is this process's share of ``train.batch_size`` (all of it in one
-    process)."""
+    ``window (B,)`` and their floors ``floor (B,)``, metres relative to the last observed hip.
+    ``B`` is this process's share of ``train.batch_size`` (all of it in one process)."""
     train, t_obs = trainer.config.train, trainer.protocol.observed_frames
     indices = batch_draw(trainer, lambda size: torch.randint(len(windows), size,
                                                              generator=trainer.sampler))
@@ -459,27 +459,32 @@ def multimodal_matches(trainer: Trainer, distance: torch.Tensor, valid: torch.Te
     N)``, ``valid (B, K)`` bool and the best samples ``best (B,)``: ``(B, K)`` long, future
     ``k``'s sample; ``(B, 2K)`` for "nearest-and-explorers", its nearest sample at ``k`` and its
     nearest explorer at ``K + k``."""
-    cfg, num_samples = trainer.config.train, trainer.config.model.num_samples
+    cfg = trainer.config.train
     if cfg.multimodal_match == "distinct":
         return losses.distinct_matches(distance, valid, exclude=best)
     nearest = losses.nearest_matches(distance)
     if cfg.multimodal_match == "nearest":
         return nearest
-    explorers = losses.nearest_matches(
-        distance, torch.arange(num_samples, device=distance.device) >= num_samples - cfg.similarity_samples)
+    explorers = losses.nearest_matches(distance, explorer_samples(trainer, distance.device))
     return explorers if cfg.multimodal_match == "explorers" else torch.cat([nearest, explorers], 1)
 
 
-def similarity_excluded(trainer: Trainer, best: torch.Tensor) -> torch.Tensor | None:
-    """The samples ``(B, N)`` bool that the similarity loss leaves alone: the first
-    ``N - similarity_samples`` (when set), and the best one ``best (B,)`` unless the config
-    says otherwise; ``None`` when none is."""
+def explorer_samples(trainer: Trainer, device: torch.device) -> torch.Tensor:
+    """``(N,)`` bool: the samples the similarity loss spreads, the last ``similarity_samples``
+    (all N when it is 0)."""
     cfg, num_samples = trainer.config.train, trainer.config.model.num_samples
-    spared = num_samples - cfg.similarity_samples if cfg.similarity_samples else 0
-    if spared == 0 and not cfg.similarity_excludes_best:
+    return torch.arange(num_samples, device=device) >= num_samples - (cfg.similarity_samples or num_samples)
+
+
+def similarity_excluded(trainer: Trainer, best: torch.Tensor) -> torch.Tensor | None:
+    """The samples ``(B, N)`` bool that the similarity loss leaves alone: those that are not
+    explorers (:func:`explorer_samples`), and the best one ``best (B,)`` unless the config says
+    otherwise; ``None`` when none is."""
+    cfg = trainer.config.train
+    spared = ~explorer_samples(trainer, best.device)  # (N,)
+    if not spared.any() and not cfg.similarity_excludes_best:
         return None
-    mask = torch.zeros(len(best), num_samples, dtype=torch.bool, device=best.device)
-    mask[:, :spared] = True
+    mask = spared.expand(len(best), -1).clone()
     if cfg.similarity_excludes_best:
         mask[torch.arange(len(best), device=best.device), best] = True
     return mask
