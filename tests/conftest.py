@@ -148,6 +148,20 @@ def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory, synthetic_archive)
 
 
 @pytest.fixture(scope="session")
+def tiny_facing_checkpoint(tmp_path_factory: pytest.TempPathFactory, synthetic_archive) -> Path:
+    """As :func:`tiny_checkpoint`, with ``heading = "facing"``: the model works in each
+    window's facing frame."""
+    from dmmgan.config import RunConfig
+    from dmmgan.protocols import get_protocol
+    from dmmgan.train import train
+
+    folder = tmp_path_factory.mktemp("tiny-facing-run")
+    (folder / "tiny.toml").write_text(TINY_CONFIG.replace("[model]\n", '[model]\nheading = "facing"\n'))
+    return train(RunConfig.from_file(folder / "tiny.toml"), archive=synthetic_archive,
+                 protocol=get_protocol("dmmgan"), out=folder / "run", progress=False)
+
+
+@pytest.fixture(scope="session")
 def tiny_predictor(tiny_checkpoint: Path):
     """A :class:`~dmmgan.predict.Predictor` of :func:`tiny_checkpoint`."""
     from dmmgan.predict import Predictor

@@ -11,6 +11,7 @@ import torch
 
 from dmmgan.cli import main
 from dmmgan.export import export, onnx_session
+from dmmgan.predict import Predictor
 from dmmgan.protocols import get_protocol
 from dmmgan.windows import make_windows
 
@@ -28,14 +29,20 @@ def histories(synthetic_archive) -> np.ndarray:
     return windows.gather(np.array([0, 40, 80]))[:, :get_protocol("dmmgan").observed_frames]
 
 
-def test_torchscript_matches_the_eager_model_for_any_batch(tiny_predictor, histories, tmp_path):
-    path = export(tiny_predictor, tmp_path / "model.pt", "torchscript")
+@pytest.fixture(scope="module", params=["world", "facing"])
+def eager(request, tiny_predictor, tiny_facing_checkpoint) -> Predictor:
+    """The tiny predictor in the world frame, and one in each window's facing frame."""
+    return tiny_predictor if request.param == "world" else Predictor.from_checkpoint(tiny_facing_checkpoint)
+
+
+def test_torchscript_matches_the_eager_model_for_any_batch(eager, histories, tmp_path):
+    path = export(eager, tmp_path / "model.pt", "torchscript")
     extra = {"dmmgan.json": ""}
     loaded = torch.jit.load(str(path), _extra_files=extra)
     description = json.loads(extra["dmmgan.json"])
     assert description["fps"] == 10 and description["input"]["shape"] == ["B", 5, 17, 3]
     assert description["skeleton"]["name"] == "h36m-17"
-    expected = tiny_predictor.predict_numpy(histories)
+    expected = eager.predict_numpy(histories)
     with torch.inference_mode():
         for batch in (histories, histories[:1]):
             joints = loaded(torch.from_numpy(batch)).numpy()
@@ -46,14 +53,14 @@ def test_torchscript_matches_the_eager_model_for_any_batch(tiny_predictor, histo
 @pytest.mark.skipif(importlib.util.find_spec("onnxruntime") is None
                     or importlib.util.find_spec("onnx") is None,
                     reason="onnx and onnxruntime are not installed (pip install 'dmmgan[export]')")
-def test_onnx_matches_the_eager_model_for_any_batch(tiny_predictor, histories, tmp_path):
+def test_onnx_matches_the_eager_model_for_any_batch(eager, histories, tmp_path):
     import onnx
     import onnxruntime
 
-    path = export(tiny_predictor, tmp_path / "model.onnx", "onnx")
+    path = export(eager, tmp_path / "model.onnx", "onnx")
     metadata = {entry.key: entry.value for entry in onnx.load(str(path)).metadata_props}
     assert json.loads(metadata["dmmgan"])["output"]["shape"] == ["B", 10, 20, 17, 3]
-    expected = tiny_predictor.predict_numpy(histories)
+    expected = eager.predict_numpy(histories)
     plain = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     for session in (plain, onnx_session(path)):  # onnx_session: all graph optimisations
         assert [i.name for i in session.get_inputs()] == ["history"]

@@ -185,6 +185,27 @@ def test_training_batches_are_relative_to_the_last_observed_frame(synthetic_arch
     assert hip[:, -1].norm(dim=-1).max() > 0.1  # the future moves away from that origin
 
 
+def test_a_facing_model_trains_on_windows_in_their_facing_frame(synthetic_archive):
+    from dmmgan.model import ModelConfig
+    from dmmgan.train import build_trainer, make_batch
+    from dmmgan.windows import make_windows
+
+    protocol = get_protocol("dmmgan")
+    windows = make_windows(synthetic_archive, protocol, "train")
+    config = RunConfig(model=ModelConfig(heading="facing"))
+    trainer = build_trainer(config, protocol, synthetic_archive, windows)
+    batch = make_batch(trainer, windows)
+    stats = trainer.predictor.stats
+    last = (batch["observed_pose"][:, -1] * stats["pose_std"] + stats["pose_mean"]).unflatten(-1, (-1, 3))
+    across = last[:, 0] - last[:, 3]  # RHip - LHip (pose rows drop the root)
+    torch.testing.assert_close(across[:, 1], torch.zeros(len(across)), atol=1e-4, rtol=0)
+    assert (across[:, 0] > 0.05).all()
+    # The pool's futures and last poses are in the same frame.
+    pool_last = trainer.pool.last_pose.unflatten(-1, (-1, 3))
+    torch.testing.assert_close(pool_last[:, 0, 1] - pool_last[:, 3, 1], torch.zeros(len(pool_last)),
+                               atol=1e-4, rtol=0)
+
+
 def test_multimodal_pool_gives_close_futures_of_other_sequences(synthetic_archive):
     from dmmgan.multimodal import MultimodalPool, sequence_ids
     from dmmgan.representation import pose_vectors

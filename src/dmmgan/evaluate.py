@@ -23,7 +23,7 @@ from dmmgan import metrics
 from dmmgan.baselines import PredictFn
 from dmmgan.protocols import HORIZONS_SECONDS, Protocol
 from dmmgan.representation import pose_vectors, split_motion
-from dmmgan.skeleton import Skeleton
+from dmmgan.skeleton import Skeleton, hip_joints
 from dmmgan.windows import WindowSet
 
 MAIN_METRICS = ("apd", "ade", "fde", "mmade", "mmfde", "ade_hip", "fde_hip", "mmade_hip", "mmfde_hip")
@@ -103,17 +103,6 @@ def realism_frames(protocol: Protocol) -> dict[float, int]:
     protocol's prediction reaches."""
     return {seconds: protocol.horizon_frames(seconds) for seconds in REALISM_SECONDS
             if 0 <= protocol.horizon_frames(seconds) < protocol.predicted_frames}
-
-
-def hip_joints(skeleton: Skeleton) -> tuple[int, int]:
-    """The ``(left, right)`` hip joints: the first symmetry pair of children of the root,
-    ordered by their names' ``L``/``R`` prefix when they have one."""
-    for first, second in skeleton.symmetry:
-        if skeleton.parents[first] == skeleton.parents[second] == 0:
-            names = skeleton.joint_names[first][:1], skeleton.joint_names[second][:1]
-            return (second, first) if names == ("R", "L") else (first, second)
-    raise ValueError(f"skeleton {skeleton.name!r} has no left/right pair of joints attached to "
-                     "the root (the hips), which the pose realism metrics need")
 
 
 def realism_reference(windows: WindowSet, *, max_poses: int = 20_000, seed: int = 0) -> np.ndarray:

@@ -39,6 +39,7 @@ from torch import nn
 
 from dmmgan import __version__
 from dmmgan.predict import Predictor, decode_future, encode_history
+from dmmgan.representation import model_frame, turned
 
 FORMATS = ("torchscript", "onnx")
 ONNX_OPSET = 17
@@ -54,11 +55,14 @@ class GlobalGenerator(nn.Module):
         self.model = copy.deepcopy(predictor.model).cpu().eval()
         for name in _STATS:
             self.register_buffer(name, predictor.stats[name].detach().cpu().clone())
+        self.facing_hips = predictor.facing_hips  # (left, right) or None: Predictor.to_model_frame
 
     def forward(self, history: torch.Tensor) -> torch.Tensor:
         stats = {name: getattr(self, name) for name in _STATS}
+        history, turn = model_frame(history, self.facing_hips)
         pose, hip = self.model(*encode_history(history, stats))
-        return decode_future(pose, hip, history[:, -1, 0], stats)
+        joints = decode_future(pose, hip, history[:, -1, 0], stats)
+        return joints if turn is None else turned(joints, turn, back=True)
 
 
 def describe(predictor: Predictor) -> dict[str, Any]:

@@ -24,6 +24,7 @@ from torch.nn.attention import SDPBackend, sdpa_kernel
 
 
 BONE_LENGTH_MODES = ("observed", "free")
+HEADINGS = ("world", "facing")
 
 
 @dataclass
@@ -62,6 +63,11 @@ class ModelConfig:
     # "observed": bone lengths correct by construction (BodyProjection); "free": the paper's
     # unconstrained poses, shaped only by the bone length loss.
     bone_lengths: str = "observed"
+    # "world": the paper's frame, each window as the world has it, relative to the hip at the
+    # last observed frame. "facing": each window also turned about the vertical so that the
+    # hips' left-to-right axis at that frame points along +x (the Predictor turns the futures
+    # back), so that the futures do not depend on which way the person faces in the world.
+    heading: str = "world"
     # Width sigma of the hip module's two encoders and its GRU state: the trajectory is 3
     # numbers per frame, so half the pose module's sizes suffice.
     hip_d_model: int = 64
@@ -100,6 +106,8 @@ class ModelConfig:
         if self.bone_lengths not in BONE_LENGTH_MODES:
             raise ValueError(f"ModelConfig.bone_lengths must be one of {BONE_LENGTH_MODES}, "
                              f"got {self.bone_lengths!r}")
+        if self.heading not in HEADINGS:
+            raise ValueError(f"ModelConfig.heading must be one of {HEADINGS}, got {self.heading!r}")
         if self.parents and len(self.parents) != self.num_joints:
             raise ValueError(f"ModelConfig.parents has {len(self.parents)} entries for "
                              f"{self.num_joints} joints")

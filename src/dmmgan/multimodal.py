@@ -38,17 +38,20 @@ class MultimodalPool:
 
     @classmethod
     def build(cls, windows: WindowSet, encode, *, size: int, threshold: float, count: int,
-              seed: int) -> "MultimodalPool":
+              seed: int, frame=None) -> "MultimodalPool":
         """A pool of ``size`` random windows of ``windows``; ``encode`` is
         :meth:`~dmmgan.predict.Predictor.encode` (global ``(B, T, J, 3)`` -> normalised pose
-        and hip)."""
+        and hip); ``frame (motion, last_observed) -> motion`` turns the windows into the
+        model's frame first (:meth:`~dmmgan.predict.Predictor.to_model_frame`), if given."""
         generator = np.random.default_rng(seed)
         chosen = np.sort(generator.choice(len(windows), min(size, len(windows)), replace=False))
-        motion = windows.gather(chosen)  # (R, T, J, 3)
+        motion = torch.from_numpy(windows.gather(chosen))  # (R, T, J, 3)
         t_obs = windows.protocol.observed_frames
-        pose, _ = encode(torch.from_numpy(motion), t_obs - 1)
+        if frame is not None:
+            motion = frame(motion, t_obs - 1)
+        pose, _ = encode(motion, t_obs - 1)
         sequences = torch.from_numpy(sequence_ids(windows))
-        return cls(last_pose=torch.from_numpy(pose_vectors(motion[:, t_obs - 1])),
+        return cls(last_pose=torch.from_numpy(pose_vectors(motion[:, t_obs - 1].numpy())),
                    future=pose[:, t_obs:].contiguous(), sequence=sequences[chosen],
                    window_sequence=sequences, threshold=threshold, count=count)
 

@@ -27,7 +27,7 @@ from dmmgan.devices import resolve_device
 from dmmgan.missing import MissingJointsWarning, fill_missing_joints
 from dmmgan.methods import build_model
 from dmmgan.protocols import Protocol
-from dmmgan.representation import Normalizer
+from dmmgan.representation import Normalizer, facing_hips, model_frame, turned
 from dmmgan.resample import resample_history
 from dmmgan.skeleton import Skeleton
 
@@ -121,6 +121,8 @@ class Predictor:
         self.stats = {name: torch.from_numpy(value).to(self.device) for name, value in stats.items()}
         if hasattr(self.model, "use_statistics"):  # DMMGAN's bone projection works in metres
             self.model.use_statistics(self.stats)
+        # (left, right) hips of a model that works in each window's facing frame, else None.
+        self.facing_hips = facing_hips(self.model.config, skeleton)
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str | torch.device = "cpu", *,
@@ -150,6 +152,14 @@ class Predictor:
         """:func:`encode_history` with this predictor's statistics."""
         return encode_history(history, self.stats, last_observed)
 
+    def to_model_frame(self, motion: torch.Tensor, last_observed: int = -1
+                       ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """``motion (B, T, J, 3)`` in the frame the model works in, and the turn ``(B, 3, 3)``
+        that took it there (:func:`~dmmgan.representation.model_frame`): each window's facing
+        frame at ``last_observed`` for a model of ``heading = "facing"``, else ``motion`` as it
+        is and ``None``."""
+        return model_frame(motion, self.facing_hips, last_observed)
+
     def decode(self, pose: torch.Tensor, hip: torch.Tensor, origin: torch.Tensor) -> torch.Tensor:
         """:func:`decode_future` with this predictor's statistics."""
         return decode_future(pose, hip, origin, self.stats)
@@ -175,8 +185,12 @@ class Predictor:
         origin = observed[:, -1:, :1]  # (B, 1, 1, 3)
         with torch_threads(self.threads_for(len(observed), num_threads)):
             history = torch.as_tensor((observed - origin).astype(np.float32), device=self.device)
+            history, turn = self.to_model_frame(history)
             pose, hip = self.model(*self.encode(history))
-            local = self.decode(pose, hip, history[:, -1, 0]).float().cpu().numpy()  # about the origin
+            local = self.decode(pose, hip, history[:, -1, 0]).float()  # about the origin
+            if turn is not None:
+                local = turned(local, turn, back=True)
+            local = local.cpu().numpy()
         return local + origin[:, None]
 
     def __call__(self, history: np.ndarray | torch.Tensor, num_samples: int | None = None,

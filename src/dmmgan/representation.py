@@ -6,6 +6,10 @@ For a window whose last observed frame is ``t``:
 - ``pose[T] = joints[T, 1:] - joints[T, 0]``: the other joints relative to the hip.
 
 ``join_motion`` inverts it given the hip at ``t`` (the origin).
+
+A model may work in the *facing frame* of each window (:func:`facing_turn`): the window turned
+about the vertical so that the hips' left-to-right axis at ``t`` points along +x. Its futures
+do not then depend on which way the person faces in the world (a sensor's yaw).
 """
 
 from __future__ import annotations
@@ -13,6 +17,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
+
+from dmmgan.skeleton import Skeleton, hip_joints
 
 
 def split_motion(joints: np.ndarray, last_observed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -28,6 +35,46 @@ def join_motion(hip: np.ndarray, pose: np.ndarray, origin: np.ndarray) -> np.nda
     ``origin (..., 3)`` broadcastable -> global ``joints (..., T, J, 3)``."""
     root = hip + origin[..., None, :]
     return np.concatenate([root[..., None, :], pose + root[..., None, :]], axis=-2)
+
+
+def facing_turn(joints: torch.Tensor, *, left_hip: int, right_hip: int) -> torch.Tensor:
+    """One frame's ``joints (B, J, 3)`` -> ``turn (B, 3, 3)``, the rotation about the vertical
+    (z) axis that takes the floor projection of the ``left_hip -> right_hip`` axis onto +x,
+    as :func:`dmmgan.metrics.canonical_poses` does; the identity where that projection is
+    shorter than 1 mm. ``turned(motion, turn)`` applies it, ``turned(x, turn, back=True)``
+    undoes it. Only products and a square root: it exports to ONNX."""
+    across = joints[:, right_hip, :2] - joints[:, left_hip, :2]  # (B, 2)
+    length = torch.linalg.vector_norm(across, dim=-1)  # (B,)
+    flat = length < 1e-3
+    cos = torch.where(flat, torch.ones_like(length), across[:, 0] / length.clamp_min(1e-3))
+    sin = torch.where(flat, torch.zeros_like(length), across[:, 1] / length.clamp_min(1e-3))
+    zero, one = torch.zeros_like(cos), torch.ones_like(cos)
+    return torch.stack([cos, sin, zero, -sin, cos, zero, zero, zero, one], -1).view(-1, 3, 3)
+
+
+def turned(points: torch.Tensor, turn: torch.Tensor, *, back: bool = False) -> torch.Tensor:
+    """``points (B, ..., 3)`` turned by ``turn (B, 3, 3)`` (about the coordinate origin), or
+    turned back with ``back``."""
+    matrix = turn if back else turn.transpose(1, 2)  # row vectors: p' = p @ turn^T
+    flat = points.flatten(1, -2) if points.dim() > 2 else points[:, None]  # (B, K, 3)
+    return (flat @ matrix).view(points.shape)
+
+
+def facing_hips(config: object, skeleton: Skeleton) -> tuple[int, int] | None:
+    """The ``(left, right)`` hips of a model config whose ``heading`` is ``"facing"``; ``None``
+    for one in the world frame (and for a method without a ``heading``)."""
+    return hip_joints(skeleton) if getattr(config, "heading", "world") == "facing" else None
+
+
+def model_frame(motion: torch.Tensor, hips: tuple[int, int] | None, last_observed: int = -1
+                ) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """``motion (B, T, J, 3)`` turned into each window's facing frame at ``last_observed``
+    (about the coordinate origin), and the turn ``(B, 3, 3)``; with ``hips = None`` (a model
+    in the world frame), ``motion`` as it is and ``None``."""
+    if hips is None:
+        return motion, None
+    turn = facing_turn(motion[:, last_observed], left_hip=hips[0], right_hip=hips[1])
+    return turned(motion, turn), turn
 
 
 def pose_vectors(joints: np.ndarray) -> np.ndarray:

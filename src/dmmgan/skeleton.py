@@ -117,3 +117,14 @@ HUMANEVA_15 = Skeleton(
 H36M_17_TO_HUMANEVA_15 = (0, 8, 11, 12, 13, 14, 15, 16, 4, 5, 6, 1, 2, 3, 10)
 
 SKELETONS = {skeleton.name: skeleton for skeleton in (H36M_17, HUMANEVA_15)}
+
+
+def hip_joints(skeleton: Skeleton) -> tuple[int, int]:
+    """The ``(left, right)`` hip joints: the first symmetry pair of children of the root,
+    ordered by their names' ``L``/``R`` prefix when they have one."""
+    for first, second in skeleton.symmetry:
+        if skeleton.parents[first] == skeleton.parents[second] == 0:
+            names = skeleton.joint_names[first][:1], skeleton.joint_names[second][:1]
+            return (second, first) if names == ("R", "L") else (first, second)
+    raise ValueError(f"skeleton {skeleton.name!r} has no left/right pair of joints attached to "
+                     "the root (the hips), which the pose realism metrics and the facing frame need")

@@ -58,7 +58,7 @@ from dmmgan.multimodal import MultimodalPool
 from dmmgan.pose_prior import PosePrior
 from dmmgan.predict import Predictor, encode_history
 from dmmgan.protocols import Protocol
-from dmmgan.representation import Normalizer, pose_vectors
+from dmmgan.representation import Normalizer, facing_hips, model_frame, pose_vectors
 from dmmgan.windows import WindowSet, make_windows
 
 # Windows used to fit the normalisation statistics (a seeded random subset).
@@ -148,6 +148,7 @@ class Trainer:
         if dmmgan and cfg.multimodal_weight > 0:
             self.pool = MultimodalPool.build(
                 self.train_windows, lambda motion, last: encode_history(motion, statistics, last),
+                frame=lambda motion, last: self.predictor.to_model_frame(motion, last)[0],
                 size=cfg.multimodal_pool, threshold=cfg.multimodal_threshold,
                 count=cfg.multimodal_futures, seed=cfg.seed).to(self.device)
         if dmmgan and cfg.pose_prior_weight > 0:
@@ -195,7 +196,10 @@ def build_trainer(config: RunConfig, protocol: Protocol, archive: MotionArchive,
     torch.manual_seed(config.train.seed)
     sampler = torch.Generator().manual_seed(config.train.seed)
     subset = torch.randperm(len(train_windows), generator=sampler)[:NORMALIZER_WINDOWS].numpy()
-    normalizer = Normalizer.fit(train_windows.gather(np.sort(subset)), protocol.observed_frames - 1)
+    last = protocol.observed_frames - 1
+    hips = facing_hips(config.model, archive.skeleton)
+    fitted, _ = model_frame(torch.from_numpy(train_windows.gather(np.sort(subset))), hips, last)
+    normalizer = Normalizer.fit(fitted.numpy(), last)
     model, critic, optimizers = _networks(config, device)
     _seed_process(config.train.seed, processes)
     state = TrainState(processes=processes.world_size, device=device.type,
@@ -296,6 +300,7 @@ def make_batch(trainer: Trainer, windows: WindowSet) -> dict[str, torch.Tensor]:
         cos, sin, zero, one = angle.cos(), angle.sin(), torch.zeros_like(angle), torch.ones_like(angle)
         rotation = torch.stack([cos, -sin, zero, sin, cos, zero, zero, zero, one], -1).view(-1, 3, 3)
         motion = torch.einsum("bij,btkj->btki", rotation, motion)
+    motion, _ = trainer.predictor.to_model_frame(motion, last_observed=t_obs - 1)
     pose, hip = trainer.predictor.encode(motion, last_observed=t_obs - 1)
     future = motion[:, t_obs:]
     return {"observed_pose": pose[:, :t_obs], "observed_hip": hip[:, :t_obs],

@@ -1,0 +1,71 @@
+"""The facing frame (``heading = "facing"``): futures that do not depend on the world's yaw."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from dmmgan.model import ModelConfig
+from dmmgan.predict import Predictor
+from dmmgan.protocols import get_protocol
+from dmmgan.representation import facing_turn, model_frame, turned
+from dmmgan.windows import make_windows
+
+
+def yaw(degrees: float) -> np.ndarray:
+    angle = np.deg2rad(degrees)
+    return np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
+
+
+def test_the_turn_takes_the_hips_onto_x_and_back():
+    # Root, left hip, right hip: left -> right along -y, as for a person facing -x.
+    joints = torch.tensor([[[5.0, 0.0, 1.0], [5.0, 0.1, 1.0], [5.0, -0.1, 1.0]]])
+    turn = facing_turn(joints, left_hip=1, right_hip=2)
+    facing = turned(joints, turn)
+    torch.testing.assert_close(facing[0, 2] - facing[0, 1], torch.tensor([0.2, 0.0, 0.0]))
+    torch.testing.assert_close(facing[..., 2], joints[..., 2])  # heights stay
+    torch.testing.assert_close(turned(facing, turn, back=True), joints)
+    assert torch.allclose(turn[0] @ turn[0].T, torch.eye(3), atol=1e-6)
+
+
+def test_hips_one_above_the_other_give_no_turn():
+    joints = torch.tensor([[[0.0, 0.0, 1.0], [0.0, 0.0, 1.1], [0.0, 0.0, 0.9]]])
+    torch.testing.assert_close(facing_turn(joints, left_hip=1, right_hip=2), torch.eye(3)[None])
+
+
+def test_a_world_model_keeps_the_motion():
+    motion = torch.randn(2, 4, 17, 3)
+    same, turn = model_frame(motion, None)
+    assert same is motion and turn is None
+
+
+def test_heading_is_checked():
+    with pytest.raises(ValueError, match="heading"):
+        ModelConfig(heading="north")
+
+
+@pytest.fixture(scope="module")
+def histories(synthetic_archive) -> np.ndarray:
+    """Four test histories ``(4, T_obs, 17, 3)``."""
+    protocol = get_protocol("dmmgan")
+    windows = make_windows(synthetic_archive, protocol, "test")
+    return windows.gather(np.array([0, 30, 60, 90]))[:, :protocol.observed_frames].astype(np.float64)
+
+
+def turned_prediction(predictor: Predictor, histories: np.ndarray, degrees: float) -> np.ndarray:
+    """The futures of ``histories`` turned by ``degrees`` about the vertical, turned back."""
+    rotation = yaw(degrees)
+    return predictor.predict_numpy(histories @ rotation.T) @ rotation
+
+
+def test_a_facing_model_predicts_the_same_futures_whichever_way_the_world_turns(
+        tiny_facing_checkpoint, tiny_predictor, histories):
+    facing = Predictor.from_checkpoint(tiny_facing_checkpoint)
+    assert facing.facing_hips == (4, 1)  # LHip, RHip
+    expected = facing.predict_numpy(histories)
+    for degrees in (90.0, 180.0, 33.0):
+        np.testing.assert_allclose(turned_prediction(facing, histories, degrees), expected, atol=1e-4, rtol=0)
+    # The world-frame model of the same size does depend on the turn.
+    world = tiny_predictor.predict_numpy(histories)
+    assert np.abs(turned_prediction(tiny_predictor, histories, 90.0) - world).max() > 1e-2
