@@ -314,14 +314,11 @@ class BodyProjection(nn.Module):
         """Normalised ``pose (M, P)``, ``lengths (M, J-1)`` -> normalised ``(M, P)``."""
         return self.step(lengths)(pose)
 
-    def step(self, lengths: Tensor, shift: Tensor | None = None) -> Callable[[Tensor], Tensor]:
-        """The projection onto ``lengths (..., M, J-1)`` as a function of one normalised ``pose
-        (..., M, P) -> (..., M, P)``, for the steps of a roll-out: it holds the buffers itself,
-        where a module call and its attribute look-ups cost about 5 us a step (measured). With
-        ``shift`` (broadcastable to the pose), it projects ``pose + shift`` at no extra call."""
+    def step(self, lengths: Tensor) -> Callable[[Tensor], Tensor]:
+        """The projection onto ``lengths (M, J-1)`` as a function of one normalised ``pose
+        (M, P) -> (M, P)``, for the steps of a roll-out: it holds the buffers itself, where a
+        module call and its attribute look-ups cost about 5 us a step (measured)."""
         mean, std, to_bones, per_bone = self.mean, self.std, self.to_bones, self.per_bone
-        if shift is not None:
-            mean = torch.addcmul(mean, shift, std)
         per_coordinate, to_joints = self.per_coordinate, self.to_joints
         offset, inverse_std = self.offset, self.inverse_std
 
@@ -380,17 +377,15 @@ class PoseGenerator(nn.Module):
         head_weight = self.head.weight.t().contiguous()  # (H, P)
         # Everything the steps read is a local: a module attribute costs about 0.5 us a look-up.
         weight_hh, bias_hh, head_bias = cell.weight_hh, cell.bias_hh, self.head.bias
-        # The head's bias joins the projection's first call (GeneratorBank does the same).
-        project = None if projection is None else projection.step(lengths, shift=head_bias)
+        project = None if projection is None else projection.step(lengths)
         h = torch.tanh(self.init_hidden(prior))  # (M, H)
         previous = last_pose  # (M, P)
         outputs = []
         for t in range(steps):
             h = torch.gru_cell(previous, h, pose_weight, weight_hh, prior_gates, bias_hh)
-            if project is None:
-                previous = previous + torch.addmm(head_bias, h, head_weight)  # previous + delta
-            else:
-                previous = project(torch.addmm(previous, h, head_weight))  # (previous + delta) projected
+            previous = previous + torch.addmm(head_bias, h, head_weight)  # previous + delta
+            if project is not None:
+                previous = project(previous)
             outputs.append(previous)
             if feed_teacher is not None and t + 1 < steps:
                 previous = torch.where(feed_teacher[:, t, None], teacher[:, t], previous)
@@ -443,6 +438,7 @@ class GeneratorBank(nn.Module):
         feed_teacher ``(N, M, steps - 1)`` bool, ``lengths (N, M, J-1)``: as for
         :meth:`PoseGenerator.forward`. Returns ``(N, M, steps, P)``.
         """
+        groups, rows = prior.shape[:2]
         pose_weight, prior_weight = self.weight_ih.split(
             [self.pose_dim, self.weight_ih.shape[-1] - self.pose_dim], dim=-1)
         pose_weight = pose_weight.transpose(1, 2)  # (N, P, 3H)
@@ -454,21 +450,19 @@ class GeneratorBank(nn.Module):
         prior_gates = torch.baddbmm(self.bias_ih[:, None], prior, prior_weight.transpose(1, 2))
         h = torch.tanh(torch.baddbmm(self.init_bias[:, None], prior,
                                      self.init_weight.transpose(1, 2)))  # (N, M, H)
-        # The head's bias joins the projection's first call (or is added, without one).
-        project = None if projection is None else projection.step(lengths, shift=head_bias)
-        gates = 2 * h.shape[-1]  # r and z come first, then n
+        project = None if projection is None else projection.step(lengths.flatten(0, 1))
         previous = last_pose  # (N, M, P)
         outputs = []
         for t in range(steps):
-            # torch's GRU in the fewest calls: one sigmoid for r and z, the candidate
-            # n = tanh(i_n + r * h_n) as one addcmul, and (1 - z) n + z h as one lerp.
-            input_gates = torch.baddbmm(prior_gates, previous, pose_weight)  # (N, M, 3H)
-            hidden_gates = torch.baddbmm(bias_hh, h, weight_hh)  # (N, M, 3H)
-            reset, update = torch.sigmoid(input_gates[..., :gates] + hidden_gates[..., :gates]).chunk(2, -1)
-            candidate = torch.tanh(torch.addcmul(input_gates[..., gates:], reset, hidden_gates[..., gates:]))
-            h = torch.lerp(candidate, h, update)
-            previous = torch.baddbmm(previous, h, head_weight)  # previous + delta, without the bias
-            previous = previous + head_bias if project is None else project(previous)
+            input_r, input_z, input_n = torch.baddbmm(prior_gates, previous, pose_weight).chunk(3, -1)
+            hidden_r, hidden_z, hidden_n = torch.baddbmm(bias_hh, h, weight_hh).chunk(3, -1)
+            reset = torch.sigmoid(input_r + hidden_r)
+            update = torch.sigmoid(input_z + hidden_z)
+            candidate = torch.tanh(input_n + reset * hidden_n)
+            h = candidate + update * (h - candidate)  # torch's GRU: (1 - z) n + z h
+            previous = previous + torch.baddbmm(head_bias, h, head_weight)
+            if project is not None:
+                previous = project(previous.flatten(0, 1)).view(groups, rows, -1)
             outputs.append(previous)
             if feed_teacher is not None and t + 1 < steps:
                 previous = torch.where(feed_teacher[:, :, t, None], teacher[:, :, t], previous)
@@ -661,24 +655,18 @@ class HipModule(nn.Module):
         # passed to each step's torch.gru_cell as its input bias.
         cell = self.cell
         frame_weight, history_weight, hip_weight = cell.weight_ih.split([sigma, sigma, 3], dim=1)
-        # The head's bias is left out of the steps: after step t the hip is the sum of the
-        # steps so far plus (t + 1) * bias, whose share of the next step's input gates is
-        # known in advance as well. Each step is then two calls, a GRU cell and one addmm.
-        hip_weight = hip_weight.contiguous()  # (3H, 3)
-        ramp = torch.arange(cfg.predicted_frames + 1, dtype=h.dtype, device=h.device)  # (T_pred + 1,)
-        bias_gates = hip_weight @ self.head.bias  # (3H,): a step's share of one bias
         step_gates = (frames.transpose(0, 1) @ frame_weight.t()
-                      + torch.addmm(cell.bias_ih, history, history_weight.t())
-                      + ramp[:-1, None, None] * bias_gates)  # (T_pred, M, 3H)
+                      + torch.addmm(cell.bias_ih, history, history_weight.t()))  # (T_pred, M, 3H)
+        hip_weight = hip_weight.contiguous()  # (3H, 3)
         head_weight = self.head.weight.t().contiguous()  # (H, 3)
-        weight_hh, bias_hh = cell.weight_hh, cell.bias_hh
-        previous = last_hip  # the hip without the biases of the steps so far
+        weight_hh, bias_hh, head_bias = cell.weight_hh, cell.bias_hh, self.head.bias
+        previous = last_hip
         outputs = []
         for gates in step_gates.unbind(0):  # (M, 3H) each
             h = torch.gru_cell(previous, h, hip_weight, weight_hh, gates, bias_hh)
-            previous = torch.addmm(previous, h, head_weight)  # (M, 3)
+            previous = previous + torch.addmm(head_bias, h, head_weight)  # (M, 3)
             outputs.append(previous)
-        hip = torch.stack(outputs, dim=1) + ramp[1:, None] * self.head.bias  # (B * K or B, T_pred, 3)
+        hip = torch.stack(outputs, dim=1)  # (B * K or B, T_pred, 3)
         if cfg.use_pose_for_hip:
             return hip.view(batch, samples, cfg.predicted_frames, 3)
         return hip[:, None].expand(-1, samples, -1, -1)
