@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces docs/RESULTS.md: trains its rows two at a time (one thread each, as measured) or
 # one at a time on both cores (`--nproc 2`), then evaluates every row once on the test split.
-# The rows of sessions 9, 8, 7, 6, 5, 3 and 4 come first, in that order; the rows of sessions 1 and 2
+# The rows of sessions 10, 9, 8, 7, 6, 5, 3 and 4 come first, in that order; the rows of sessions 1 and 2
 # were measured with the code of commit abd005c, whose defaults differ (check it out to
 # reproduce them exactly).
 #   benchmarks/h36m_results.sh path/to/h36m_17j_50hz.npz [runs-folder]
@@ -9,6 +9,7 @@ set -euo pipefail
 data=${1:?usage: $0 path/to/h36m_17j_50hz.npz [runs-folder]}
 runs=${2:-runs}
 dmmgan=.venv/bin/dmmgan
+python=.venv/bin/python
 configs=benchmarks/configs
 
 train_together() {  # protocol:variant:config:out ... (variant "-": the config's method)
@@ -31,6 +32,18 @@ train_both() {  # protocol config out: one run, two gloo processes of one thread
 }
 
 mkdir -p "$runs/results"
+# Session 10 (issue 9): which way the person faces. Arms A (session 9's row), B (+ rotation
+# augmentation) and C (heading = "facing") with subject S8 held out for validation; the chosen
+# arm on all five subjects (v10d, the row); the figures of each in a world turned about the
+# vertical (benchmarks/heading.py), on validation for the arms and on test for the rows.
+for name in h36m-dmmgan-v10a-2proc h36m-dmmgan-v10b-2proc h36m-dmmgan-v10c-2proc h36m-dmmgan-v10d-2proc; do
+    train_both dmmgan $name $name
+done
+$python benchmarks/validate_realism.py --data "$data" "$runs"/h36m-dmmgan-v10[abcd]-2proc/best.pt > "$runs/results/s10-val.json"
+$python benchmarks/heading.py --data "$data" "$runs"/h36m-dmmgan-v10[abc]-2proc/best.pt > "$runs/results/s10-heading-val.json"
+$dmmgan evaluate --checkpoint "$runs/h36m-dmmgan-v10d-2proc/best.pt" --data "$data" --json "$runs/results/s10-h36m-dmmgan-v10d-2proc.json"
+$python benchmarks/heading.py --data "$data" --split test "$runs"/h36m-dmmgan-v9d-2proc/best.pt \
+    "$runs"/h36m-dmmgan-v10d-2proc/best.pt > "$runs/results/s10-heading-test.json"
 # Session 9 (issues 9 and 13): multimodal pseudo futures matched to the explorers (v9a), to
 # both their nearest sample and their nearest explorer (v9b), with the pose prior at 32
 # (v9c), and with generators of width 64 (v9d).
