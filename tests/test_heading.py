@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
 
+from dmmgan.config import ConfigError, RunConfig, TrainConfig
 from dmmgan.model import ModelConfig
 from dmmgan.predict import Predictor
 from dmmgan.protocols import get_protocol
@@ -40,9 +43,15 @@ def test_a_world_model_keeps_the_motion():
     assert same is motion and turn is None
 
 
-def test_heading_is_checked():
+def test_heading_is_checked(synthetic_archive):
     with pytest.raises(ValueError, match="heading"):
         ModelConfig(heading="north")
+    facing = RunConfig(model=ModelConfig(heading="facing"), train=TrainConfig(augment_rotation=True))
+    with pytest.raises(ConfigError, match="augment_rotation does nothing"):
+        facing.resolved(get_protocol("dmmgan"), synthetic_archive.skeleton)
+    hipless = replace(synthetic_archive.skeleton, symmetry=())
+    with pytest.raises(ConfigError, match="heading 'facing' needs the hips"):
+        RunConfig(model=ModelConfig(heading="facing")).resolved(get_protocol("dmmgan"), hipless)
 
 
 @pytest.fixture(scope="module")

@@ -27,7 +27,7 @@ from dmmgan.losses import SIMILARITY_HORIZONS, SIMILARITY_VARIANTS
 from dmmgan.methods import METHODS, MethodConfig
 from dmmgan.model import ModelConfig
 from dmmgan.protocols import Protocol
-from dmmgan.skeleton import Skeleton
+from dmmgan.skeleton import Skeleton, hip_joints
 from dmmgan.windows import SplitConfig
 
 VARIANTS = ("dmmgan", "mmgan", "hip-only")
@@ -268,6 +268,14 @@ class RunConfig:
                 and train.multimodal_weight > 0 and not train.similarity_samples):
             raise ConfigError(f"multimodal_match {train.multimodal_match!r} matches the futures to "
                               f"the explorers: set similarity_samples too")
+        if getattr(self.model, "heading", "world") == "facing":
+            if train.augment_rotation:
+                raise ConfigError("augment_rotation does nothing with heading = 'facing', which "
+                                  "turns every window to face the same way: drop one of them")
+            try:
+                hip_joints(skeleton)
+            except ValueError as error:
+                raise ConfigError(f"heading 'facing' needs the hips: {error}") from error
         names = {f.name for f in dataclasses.fields(self.model)}
         model = dataclasses.replace(self.model, **{key: value for key, value in derived.items()
                                                    if key in names})
