@@ -20,13 +20,10 @@ from typing import Callable
 import numpy as np
 import torch
 
-from dmmgan.checkpoint import load_checkpoint
-from dmmgan.config import RunConfig
+from checkpoint_windows import checkpoint_windows, training_reference
 from dmmgan.data import load_archive
-from dmmgan.evaluate import evaluate, realism_reference
+from dmmgan.evaluate import evaluate
 from dmmgan.predict import Predictor
-from dmmgan.protocols import Protocol
-from dmmgan.windows import make_windows
 
 KEEP = ("apd", "ade", "fde", "mmade", "mmfde", "ade_hip", "fde_hip", "implausible@2s", "off_floor@2s")
 
@@ -59,11 +56,8 @@ def main() -> None:
     torch.set_num_threads(1)
     archive = load_archive(args.data)
     for path in args.checkpoints:
-        content = load_checkpoint(path)
-        protocol = Protocol.from_dict(content["protocol"])
-        split = RunConfig.from_resolved(content["config"]).split
-        reference = realism_reference(make_windows(archive, protocol, "train", split))
-        windows = make_windows(archive, protocol, args.split, split)
+        _, config, windows = checkpoint_windows(archive, path, args.split)
+        reference = training_reference(archive, config, windows)
         predictor = Predictor.from_checkpoint(path)
         for degrees in args.angles:
             start = time.perf_counter()

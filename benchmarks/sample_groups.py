@@ -19,13 +19,10 @@ import numpy as np
 import torch
 
 from dmmgan import metrics
-from dmmgan.checkpoint import load_checkpoint
-from dmmgan.config import RunConfig
+from checkpoint_windows import checkpoint_windows
 from dmmgan.data import load_archive
 from dmmgan.predict import Predictor
-from dmmgan.protocols import Protocol
 from dmmgan.representation import pose_vectors
-from dmmgan.windows import make_windows
 
 
 def mean_distance(flat: np.ndarray, first: np.ndarray, second: np.ndarray) -> float | None:
@@ -50,11 +47,8 @@ def main() -> None:
     torch.set_num_threads(1)
     archive = load_archive(args.data)
     for path in args.checkpoints:
-        content = load_checkpoint(path)
-        protocol = Protocol.from_dict(content["protocol"])
-        config = RunConfig.from_resolved(content["config"])
-        windows = make_windows(archive, protocol, args.split, config.split)
-        motion, t_obs = windows.gather(), protocol.observed_frames
+        _, config, windows = checkpoint_windows(archive, path, args.split)
+        motion, t_obs = windows.gather(), windows.protocol.observed_frames
         predictor = Predictor.from_checkpoint(path)
         predicted = np.concatenate([predictor.predict_numpy(motion[begin:begin + 256, :t_obs])
                                     for begin in range(0, len(motion), 256)])

@@ -13,13 +13,10 @@ import json
 
 import torch
 
-from dmmgan.checkpoint import load_checkpoint
-from dmmgan.config import RunConfig
+from checkpoint_windows import checkpoint_windows, training_reference
 from dmmgan.data import load_archive
-from dmmgan.evaluate import evaluate, realism_reference
+from dmmgan.evaluate import evaluate
 from dmmgan.predict import Predictor
-from dmmgan.protocols import Protocol
-from dmmgan.windows import make_windows
 
 
 def main() -> None:
@@ -30,13 +27,9 @@ def main() -> None:
     torch.set_num_threads(1)
     archive = load_archive(args.data)
     for path in args.checkpoints:
-        content = load_checkpoint(path)
-        protocol = Protocol.from_dict(content["protocol"])
-        split = RunConfig.from_resolved(content["config"]).split
-        reference = realism_reference(make_windows(archive, protocol, "train", split))
-        report = evaluate(Predictor.from_checkpoint(path).predict_numpy,
-                          make_windows(archive, protocol, "val", split), progress=False,
-                          realism_reference=reference)
+        content, config, windows = checkpoint_windows(archive, path, "val")
+        report = evaluate(Predictor.from_checkpoint(path).predict_numpy, windows, progress=False,
+                          realism_reference=training_reference(archive, config, windows))
         keep = ("apd", "ade", "fde", "mmade", "mmfde", "ade_hip", "fde_hip", "limb_stretch",
                 "implausible@1s", "implausible@2s", "off_floor@1s", "off_floor@2s", "jump", "effective_samples")
         print(json.dumps({"checkpoint": path, "step": content["state"]["step"],

@@ -1,0 +1,30 @@
+"""The windows that the benchmark scripts evaluate a checkpoint on (``validate_realism.py``,
+``heading.py``, ``sample_groups.py``): its protocol, and its own split of the archive."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from dmmgan.checkpoint import load_checkpoint
+from dmmgan.config import RunConfig
+from dmmgan.data import MotionArchive
+from dmmgan.evaluate import realism_reference
+from dmmgan.protocols import Protocol
+from dmmgan.windows import WindowSet, make_windows
+
+
+def checkpoint_windows(archive: MotionArchive, path: str, split: str
+                       ) -> tuple[dict[str, Any], RunConfig, WindowSet]:
+    """The checkpoint's content, its config, and the windows of ``split`` ("val" or "test")
+    under its protocol and its ``[split]`` table (a held-out validation subject included)."""
+    content = load_checkpoint(path)
+    config = RunConfig.from_resolved(content["config"])
+    protocol = Protocol.from_dict(content["protocol"])
+    return content, config, make_windows(archive, protocol, split, config.split)
+
+
+def training_reference(archive: MotionArchive, config: RunConfig, windows: WindowSet) -> np.ndarray:
+    """The realism reference of the pose metrics: canonical poses of the run's training split."""
+    return realism_reference(make_windows(archive, windows.protocol, "train", config.split))
