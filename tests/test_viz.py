@@ -108,3 +108,37 @@ def test_reports_of_evaluate_and_demo_are_read_and_plotted(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["plot-metrics", str(tmp_path / "other.json"), "--out", str(out)])
     assert "holds no evaluation report" in capsys.readouterr().err
+
+
+def test_evaluate_and_visualize_cut_validation_by_the_checkpoint_split(
+        synthetic_archive, tiny_config_path, tmp_path, capsys):
+    """A run that held subject S8 out for validation is evaluated and drawn on S8's windows,
+    not on the tails of the default split, which it trained on."""
+    from dmmgan.config import RunConfig
+    from dmmgan.protocols import get_protocol
+    from dmmgan.train import train
+    from dmmgan.windows import SplitConfig, make_windows
+
+    tiny_config_path.write_text(tiny_config_path.read_text()
+                                + '\n[split]\nval_subjects = ["S8"]\nval_fraction = 0.0\n')
+    protocol = get_protocol("dmmgan")
+    best = train(RunConfig.from_file(tiny_config_path), archive=synthetic_archive,
+                 protocol=protocol, out=tmp_path / "run", progress=False)
+    held_out = make_windows(synthetic_archive, protocol, "val",
+                            SplitConfig(val_subjects=("S8",), val_fraction=0.0))
+    assert set(key.split("/")[0] for key in held_out.keys) == {"S8"}
+    assert len(held_out) != len(make_windows(synthetic_archive, protocol, "val"))
+
+    report = tmp_path / "val.json"
+    main(["evaluate", "--checkpoint", str(best), "--data", "synthetic", "--split", "val",
+          "--no-realism", "--json", str(report)])
+    assert json.loads(report.read_text())["num_windows"] == len(held_out)
+    assert "subject(s) S8 held out" in capsys.readouterr().out
+
+    picture = tmp_path / "last.png"
+    main(["visualize", "--checkpoint", str(best), "--data", "synthetic", "--split", "val",
+          "--window", str(len(held_out) - 1), "--out", str(picture)])
+    assert picture.is_file()
+    with pytest.raises(SystemExit):  # one past the held-out subject's windows
+        main(["visualize", "--checkpoint", str(best), "--data", "synthetic", "--split", "val",
+              "--window", str(len(held_out)), "--out", str(picture)])

@@ -113,16 +113,37 @@ def _data_convert(args: argparse.Namespace) -> None:
           f"{converted.fps:g} Hz ({converted.num_frames / converted.fps:.1f} s), metres, z up")
 
 
-def _realism_reference(archive: MotionArchive, protocol: Protocol,
-                       args: argparse.Namespace) -> np.ndarray | None:
-    """Canonical poses ``(R, D)`` of the archive's training split, or ``None`` with
-    ``--no-realism``."""
+def _checkpoint_split(path: str, archive: MotionArchive) -> SplitConfig:
+    """The ``[split]`` that the checkpoint at ``path`` trained with (its held-out validation
+    subjects included), where every sequence of ``archive`` falls in it; otherwise, as for a
+    model trained on other data, the default split of the archive's dataset."""
+    from dmmgan.checkpoint import load_checkpoint
+    from dmmgan.config import RunConfig
+
+    split = RunConfig.from_resolved(load_checkpoint(path)["config"]).split
+    try:
+        resolved = split.resolved(archive.skeleton)
+        for key in archive.sequences:
+            split_of(key, resolved)
+    except (DataError, ValueError):
+        print(f"note: {archive.source!r} does not fit the checkpoint's split; using its dataset's")
+        return SplitConfig()
+    if split.val_subjects:
+        print(f"validation: subject(s) {', '.join(split.val_subjects)} held out, as the "
+              "checkpoint trained")
+    return split
+
+
+def _realism_reference(archive: MotionArchive, protocol: Protocol, args: argparse.Namespace,
+                       split: SplitConfig) -> np.ndarray | None:
+    """Canonical poses ``(R, D)`` of the archive's training split under ``split``, or
+    ``None`` with ``--no-realism``."""
     from dmmgan.evaluate import realism_reference
 
     if args.no_realism:
         return None
     try:
-        return realism_reference(make_windows(archive, protocol, "train"))
+        return realism_reference(make_windows(archive, protocol, "train", split))
     except DataError as error:
         raise DataError(f"{error}. The realism metrics compare with training poses; pass "
                         "--no-realism to skip them") from error
@@ -166,10 +187,11 @@ def _evaluate(args: argparse.Namespace) -> None:
         predict = make_baseline(args.method, predicted_frames=protocol.predicted_frames,
                                 num_samples=protocol.num_samples)
         name = args.method
-    windows = make_windows(archive, protocol, args.split)
+    split = SplitConfig() if args.checkpoint is None else _checkpoint_split(args.checkpoint, archive)
+    windows = make_windows(archive, protocol, args.split, split)
     report = evaluate(predict, windows, save_predictions=args.save_predictions,
                       batch_size=args.batch_size,
-                      realism_reference=_realism_reference(archive, protocol, args))
+                      realism_reference=_realism_reference(archive, protocol, args, split))
     report = {"method": name, "data": archive.source, "split": args.split, **report}
     print(format_table({name: report}))
     extras = {key: value for key, value in report["metrics"].items() if "@" in key}
@@ -254,13 +276,14 @@ def _demo(args: argparse.Namespace) -> None:
                  protocol=protocol, out=out,
                  resume=resume, steps=args.steps, minutes=args.minutes)
     print(f"2/2 evaluating on the test split ({protocol.name} protocol)")
-    windows = make_windows(archive, protocol, "test")
+    split = _checkpoint_split(str(best), archive)
+    windows = make_windows(archive, protocol, "test", split)
     methods = {name: make_baseline(name, predicted_frames=protocol.predicted_frames,
                                    num_samples=protocol.num_samples)
                for name in ("zero-velocity", "constant-velocity")}
     predictor = Predictor.from_checkpoint(best)
     methods["dmmgan"] = predictor.predict_numpy
-    reference = _realism_reference(archive, protocol, args)
+    reference = _realism_reference(archive, protocol, args, split)
     results = {name: evaluate(predict, windows, progress=False, realism_reference=reference)
                for name, predict in methods.items()}
     print(format_table(results))
@@ -317,7 +340,8 @@ def _visualize(args: argparse.Namespace) -> None:
         motion = sequence[args.start:stop:protocol.frame_step]
         title = f"{args.key} from frame {args.start}"
     else:
-        windows = make_windows(archive, protocol, args.split)
+        windows = make_windows(archive, protocol, args.split,
+                               _checkpoint_split(args.checkpoint, archive))
         if not 0 <= args.window < len(windows):
             raise ValueError(f"--window must be in [0, {len(windows) - 1}] for the {args.split} split")
         motion, title = _window_motion(windows, args.window, args.split)
