@@ -262,6 +262,29 @@ def test_multimodal_loss_matches_each_future_to_its_nearest_sample() -> None:
     assert none.item() == 0.0
 
 
+def test_nearest_futures_pull_every_sample_to_its_nearest_valid_future() -> None:
+    from dmmgan.losses import multimodal_loss, nearest_futures
+
+    # Window 0: samples at 0, 1, 2, 3 (one coordinate), futures at 0.9, 2.6 and 1.9 (invalid).
+    # Window 1: no valid future.
+    distance = (torch.tensor([0.9, 2.6, 1.9])[:, None] - torch.arange(4.0)[None]).abs()
+    distance = torch.stack([distance, distance])  # (2, K=3, N=4)
+    valid = torch.tensor([[True, True, False], [False, False, False]])
+    nearest = nearest_futures(distance, valid)
+    assert nearest[0].tolist() == [0, 0, 1, 1]  # sample 2 is nearest the invalid one, so 2.6
+    # The explorers 2 and 3 pulled to their futures; window 1 has none and costs nothing.
+    pred = torch.arange(4.0).reshape(1, 4, 1, 1).repeat(2, 1, 1, 1).requires_grad_(True)  # (2, 4, T=1, D=1)
+    futures = torch.tensor([0.9, 2.6, 1.9]).reshape(1, 3, 1, 1).repeat(2, 1, 1, 1)
+    explorers = torch.tensor([2, 3]).expand(2, 2)
+    pulled = futures[torch.arange(2)[:, None], nearest[:, 2:]]  # (2, 2, 1, 1)
+    has = valid.any(dim=1, keepdim=True).expand(2, 2)
+    loss = multimodal_loss(pred, pulled, has, match=explorers)
+    torch.testing.assert_close(loss, torch.tensor((0.6 ** 2 + 0.4 ** 2) / 2))
+    loss.backward()
+    assert pred.grad[0, 2, 0, 0] < 0 < pred.grad[0, 3, 0, 0]  # towards 2.6, from below and above
+    assert (pred.grad[0, :2] == 0).all() and (pred.grad[1] == 0).all()
+
+
 def test_distinct_matches_give_each_future_its_own_sample_other_than_the_best() -> None:
     from dmmgan.losses import distinct_matches, nearest_matches
 

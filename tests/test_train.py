@@ -134,6 +134,12 @@ def test_configs_reject_unknown_and_derived_keys(tmp_path):
     lonely = RunConfig.from_dict({"train": {"multimodal_match": "explorers"}})
     with pytest.raises(ConfigError, match="set similarity_samples too"):
         lonely.resolved(get_protocol("dmmgan"), H36M_17)
+    for pull in ({"explorer_pull_weight": 1.0},
+                 {"explorer_pull_weight": 1.0, "similarity_samples": 5, "multimodal_weight": 0.0}):
+        with pytest.raises(ConfigError, match="needs multimodal_weight > 0 and similarity_samples"):
+            RunConfig.from_dict({"train": pull}).resolved(get_protocol("dmmgan"), H36M_17)
+    with pytest.raises(ConfigError, match="explorer_pull_weight must be >= 0"):
+        RunConfig.from_dict({"train": {"explorer_pull_weight": -1.0}})
     distinct = RunConfig.from_dict({"train": {"multimodal_match": "distinct", "multimodal_futures": 10}})
     with pytest.raises(ConfigError, match="multimodal_futures must be at most 9 for N = 10"):
         distinct.resolved(get_protocol("dmmgan"), H36M_17)
@@ -290,6 +296,9 @@ def test_similarity_samples_and_distinct_matches_in_a_step(synthetic_archive):
     assert torch.equal(both[:, :3], distance.argmin(-1))
     values = dmmgan_step(trainer, make_batch(trainer, windows))
     assert np.isfinite(values["multimodal"]) and values["multimodal"] > 0
+    trainer.config.train.explorer_pull_weight = 1.0
+    values = dmmgan_step(trainer, make_batch(trainer, windows))
+    assert np.isfinite(values["explorer_pull"]) and values["explorer_pull"] > 0
     trainer.config.train.similarity_excludes_best = False
     assert similarity_excluded(trainer, best).sum().item() == 8 * 6
     trainer.config.train.similarity_samples = 0

@@ -132,6 +132,12 @@ class TrainConfig:
     multimodal_threshold: float = 0.5
     multimodal_futures: int = 4
     multimodal_pool: int = 30_000
+    # explorer_pull_weight > 0: every explorer (one of the last similarity_samples samples)
+    # whose window has a pseudo future is also pulled to its nearest one, with this weight:
+    # the reverse of the matching above, which pulls only the explorers that some future finds
+    # nearest and leaves the others to the similarity push alone. It needs multimodal_weight
+    # > 0 (the pool) and similarity_samples. 0: off.
+    explorer_pull_weight: float = 0.0
     # Pose prior (dmmgan.pose_prior): generated poses at four evenly spaced future frames
     # farther from their nearest pose of a bank of pose_prior_poses training poses than the
     # spread of real poses pay the squared excess (metres), times pose_prior_weight.
@@ -180,7 +186,7 @@ class TrainConfig:
         if self.pose_loss not in POSE_LOSSES:
             raise ConfigError(f"unknown pose_loss {self.pose_loss!r}; valid: {', '.join(POSE_LOSSES)}")
         for name in ("multimodal_weight", "multimodal_threshold", "pose_prior_weight", "onset_weight",
-                     "floor_weight"):
+                     "floor_weight", "explorer_pull_weight"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"train.{name} must be >= 0, got {getattr(self, name)}")
         for name in ("steps", "batch_size", "log_every", "validate_every", "checkpoint_every",
@@ -268,6 +274,10 @@ class RunConfig:
                 and train.multimodal_weight > 0 and not train.similarity_samples):
             raise ConfigError(f"multimodal_match {train.multimodal_match!r} matches the futures to "
                               f"the explorers: set similarity_samples too")
+        if train.method == "dmmgan" and train.explorer_pull_weight > 0 and (
+                train.multimodal_weight == 0 or not train.similarity_samples):
+            raise ConfigError("explorer_pull_weight pulls the explorers to the multimodal pseudo "
+                              "futures: it needs multimodal_weight > 0 and similarity_samples")
         if getattr(self.model, "heading", "world") == "facing":
             if train.augment_rotation:
                 raise ConfigError("augment_rotation does nothing with heading = 'facing', which "

@@ -113,6 +113,13 @@ def nearest_matches(distance: Tensor, allowed: Tensor | None = None) -> Tensor:
     return distance.argmin(dim=-1)
 
 
+def nearest_futures(distance: Tensor, valid: Tensor) -> Tensor:
+    """Each sample's nearest valid future (the reverse of :func:`nearest_matches`):
+    ``distance (B, K, N)``, ``valid (B, K)`` bool -> ``(B, N)`` long, 0 in a window without a
+    valid future (mask those out)."""
+    return distance.masked_fill(~valid[..., None], float("inf")).argmin(dim=1)
+
+
 def distinct_matches(distance: Tensor, valid: Tensor, exclude: Tensor | None = None) -> Tensor:
     """A sample of its own for each valid future: the one-to-one assignment of minimal total
     distance (the Hungarian method), leaving sample ``exclude[b]`` (the best one, which the
