@@ -32,6 +32,14 @@ train_both() {  # protocol config out: one run, two gloo processes of one thread
 }
 
 mkdir -p "$runs/results"
+# Session 11 (issues 9 and 13): the row with a hip GRU of width 64 on the issue's whole
+# 60 minutes (v11a), and the same with every explorer pulled to its nearest pseudo future
+# (v11c); validation realism and groups of both; test, once, of the chosen one.
+for name in h36m-dmmgan-v11a-2proc h36m-dmmgan-v11c-2proc; do
+    train_both dmmgan $name $name
+done
+$python benchmarks/validate_realism.py --data "$data" "$runs"/h36m-dmmgan-v11[ac]-2proc/best.pt > "$runs/results/s11-val.json"
+$python benchmarks/sample_groups.py --data "$data" --explorers 5 "$runs"/h36m-dmmgan-v11[ac]-2proc/best.pt > "$runs/results/s11-groups-val.json"
 # Session 10 (issue 9): which way the person faces. Arms A (session 9's row), B (+ rotation
 # augmentation) and C (heading = "facing") with subject S8 held out for validation; the chosen
 # arm on all five subjects (v10d, the row); the figures of each in a world turned about the

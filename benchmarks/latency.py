@@ -21,7 +21,8 @@ Measured (batch 1 unless stated):
   frame and so triggers a prediction (1 thread);
 - ``torchscript`` and ``onnxruntime``: one forward of the exported generator (1 thread; ONNX
   only where onnxruntime is installed, with ``dmmgan.export.onnx_session`` where the code has
-  it);
+  it); ``onnxruntime_batch_1``: the same of an ONNX file whose batch is fixed at 1
+  (``export(..., batch=1)``, where the code has it);
 - ``busy``: ``predictor`` at the default settings and at 1 thread while another process
   keeps one core busy (a Python busy loop), unless ``--no-busy``;
 - ``throughput``: histories per second through ``Predictor.predict_numpy`` (the path of
@@ -52,7 +53,7 @@ import numpy as np
 SOURCE = Path(__file__).resolve().parent.parent / "src"
 WARMUP = 3
 LATENCIES = ("predictor_default", "predictor_1_thread", "streaming_push", "torchscript",
-             "onnxruntime")
+             "onnxruntime", "onnxruntime_batch_1")
 BATCHES = (64, 256, 1024)
 
 
@@ -87,13 +88,19 @@ class Worker:
         with tempfile.TemporaryDirectory(prefix="dmmgan-latency-") as folder:
             self.scripted = torch.jit.load(str(export(self.predictor, Path(folder) / "model.pt",
                                                       "torchscript")))
-            self.onnx = None
+            self.onnx = self.onnx_batch_1 = None
             try:
                 import onnxruntime  # noqa: F401
             except ImportError:
                 pass
             else:
                 self.onnx = self._onnx_session(export(self.predictor, Path(folder) / "model.onnx", "onnx"))
+                try:  # a file of a fixed batch of 1, where the code can write one
+                    fixed = export(self.predictor, Path(folder) / "one.onnx", "onnx", batch=1)
+                except TypeError:
+                    self.onnx_batch_1 = None
+                else:
+                    self.onnx_batch_1 = self._onnx_session(fixed)
         self.history_tensor = torch.from_numpy(np.ascontiguousarray(self.history[None]))
         self.stream = streaming_call(self.predictor, self.motion)
 
@@ -141,11 +148,12 @@ class Worker:
                 with self.torch.inference_mode():
                     return self.scripted(self.history_tensor)
             return scripted
-        if name == "onnxruntime":
-            if self.onnx is None:
+        if name in ("onnxruntime", "onnxruntime_batch_1"):
+            session = self.onnx if name == "onnxruntime" else self.onnx_batch_1
+            if session is None:
                 return None
             feed = {"history": self.history[None].astype(np.float32)}
-            return lambda: self.onnx.run(None, feed)
+            return lambda: session.run(None, feed)
         if name.startswith("batch_"):
             size = int(name.removeprefix("batch_"))
             return lambda: self.predictor.predict_numpy(self.batch[:size])

@@ -71,10 +71,39 @@ def test_onnx_matches_the_eager_model_for_any_batch(eager, histories, tmp_path):
         onnx_session(path, num_threads=0)
 
 
+@pytest.mark.skipif(importlib.util.find_spec("onnxruntime") is None
+                    or importlib.util.find_spec("onnx") is None,
+                    reason="onnx and onnxruntime are not installed (pip install 'dmmgan[export]')")
+def test_an_onnx_file_of_a_fixed_batch_gives_the_same_futures(eager, histories, tmp_path):
+    import onnx
+    import onnxruntime
+
+    path = export(eager, tmp_path / "one.onnx", "onnx", batch=1)
+    model = onnx.load(str(path))
+    metadata = {entry.key: entry.value for entry in model.metadata_props}
+    assert json.loads(metadata["dmmgan"])["input"]["shape"] == [1, 5, 17, 3]
+    assert [d.dim_value for d in model.graph.input[0].type.tensor_type.shape.dim] == [1, 5, 17, 3]
+    session = onnx_session(path)
+    (joints,) = session.run(None, {"history": histories[:1].astype(np.float32)})
+    np.testing.assert_allclose(joints, eager.predict_numpy(histories[:1]), atol=ATOL_METRES, rtol=0)
+    with pytest.raises(onnxruntime.capi.onnxruntime_pybind11_state.InvalidArgument):
+        session.run(None, {"history": histories.astype(np.float32)})  # 3 histories, not 1
+    for wrong, message in ((0, "positive integer"), (2.0, "positive integer")):
+        with pytest.raises(ValueError, match=message):
+            export(eager, tmp_path / "bad.onnx", "onnx", batch=wrong)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="only an ONNX file can fix its batch"):
+        export(eager, tmp_path / "model.pt", "torchscript", batch=1)
+
+
 def test_the_export_command_writes_the_file(tiny_checkpoint, tmp_path, capsys):
     out = tmp_path / "deploy" / "model.pt"
     main(["export", "--checkpoint", str(tiny_checkpoint), "--format", "torchscript", "--out", str(out)])
     assert out.is_file() and "history (B, 5, 17, 3) -> joints (B, 10, 20, 17, 3)" in capsys.readouterr().out
+    if importlib.util.find_spec("onnx") is not None:
+        one = tmp_path / "deploy" / "one.onnx"
+        main(["export", "--checkpoint", str(tiny_checkpoint), "--format", "onnx", "--batch", "1",
+              "--out", str(one)])
+        assert one.is_file() and "history (1, 5, 17, 3) -> joints (1, 10, 20, 17, 3)" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         main(["export", "--checkpoint", str(tiny_checkpoint), "--format", "tflite", "--out", str(out)])
     with pytest.raises(ValueError, match="unknown export format"):

@@ -307,10 +307,11 @@ def _export(args: argparse.Namespace) -> None:
     from dmmgan.predict import Predictor
 
     predictor = Predictor.from_checkpoint(args.checkpoint)
-    path = export(predictor, args.out, args.format, overwrite=args.force)
+    path = export(predictor, args.out, args.format, overwrite=args.force, batch=args.batch)
     protocol, joints = predictor.protocol, predictor.skeleton.num_joints
-    print(f"wrote {path} ({args.format}): history (B, {protocol.observed_frames}, {joints}, 3) -> "
-          f"joints (B, {predictor.num_samples}, {protocol.predicted_frames}, {joints}, 3), "
+    size = "B" if args.batch is None else args.batch
+    print(f"wrote {path} ({args.format}): history ({size}, {protocol.observed_frames}, {joints}, 3) -> "
+          f"joints ({size}, {predictor.num_samples}, {protocol.predicted_frames}, {joints}, 3), "
           f"metres, at {protocol.fps:g} FPS")
 
 
@@ -518,6 +519,9 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("--format", choices=["torchscript", "onnx"], required=True)
     export.add_argument("--out", required=True, help="the file to write, e.g. model.pt or model.onnx")
     export.add_argument("--force", action="store_true", help="replace --out if it exists")
+    export.add_argument("--batch", type=int,
+                        help="ONNX only: fix the batch size (1 for one person at a time: faster "
+                             "in ONNX Runtime); default: any batch")
     export.set_defaults(run=_export)
 
     visualize = commands.add_parser("visualize", help="draw a checkpoint's predictions for one window")

@@ -2,7 +2,9 @@
 
 Both formats hold :class:`GlobalGenerator`: the global history ``(B, T_obs, J, 3)`` in metres
 in, the global joints of the ``N`` futures ``(B, N, T_pred, J, 3)`` out, the normalisation
-baked in as buffers. The batch size is free; ``T_obs`` and ``J`` are fixed. Nothing else of
+baked in as buffers. The batch size is free (an ONNX file may fix it instead, ``batch=``:
+ONNX Runtime then folds the shape arithmetic away, which makes a batch-1 call faster);
+``T_obs`` and ``J`` are fixed. Nothing else of
 :class:`~dmmgan.predict.Predictor` comes along: no input checks and no filling of missing
 joints, so feed it clean histories at the model's rate. Its input is float32: for world
 coordinates far from the origin (UTM, about 5e6 m, where float32 steps are 0.5 m) subtract an
@@ -65,31 +67,40 @@ class GlobalGenerator(nn.Module):
         return joints if turn is None else turned(joints, turn, back=True)
 
 
-def describe(predictor: Predictor) -> dict[str, Any]:
-    """The JSON description stored with an exported file."""
+def describe(predictor: Predictor, batch: int | None = None) -> dict[str, Any]:
+    """The JSON description stored with an exported file (of a fixed ``batch``, or a free
+    one ``B``)."""
     protocol = predictor.protocol
     joints = predictor.skeleton.num_joints
+    size = "B" if batch is None else batch
     return {
         "dmmgan_version": __version__,
         "protocol": protocol.to_dict(),
         "fps": protocol.fps,
         "skeleton": predictor.skeleton.to_dict(),
-        "input": {"name": "history", "shape": ["B", protocol.observed_frames, joints, 3],
+        "input": {"name": "history", "shape": [size, protocol.observed_frames, joints, 3],
                   "meaning": "global joint positions, metres, z up, at fps"},
         "output": {"name": "joints",
-                   "shape": ["B", predictor.num_samples, protocol.predicted_frames, joints, 3],
+                   "shape": [size, predictor.num_samples, protocol.predicted_frames, joints, 3],
                    "meaning": "global joint positions of N futures, frame k at (k + 1) / fps "
                               "seconds after the last observed frame"},
     }
 
 
-def export(predictor: Predictor, path: str | Path, format: str, *, overwrite: bool = False) -> Path:
+def export(predictor: Predictor, path: str | Path, format: str, *, overwrite: bool = False,
+           batch: int | None = None) -> Path:
     """Write ``predictor``'s generator to ``path`` as ``format`` (``"torchscript"`` or
-    ``"onnx"``); returns the path. An existing file is an error unless ``overwrite``; the file
-    is written beside ``path`` and renamed into place, so a failed export leaves nothing half
-    written and replaces nothing."""
+    ``"onnx"``); returns the path. ``batch`` fixes an ONNX file's batch size (``None``: free).
+    An existing file is an error unless ``overwrite``; the file is written beside ``path`` and
+    renamed into place, so a failed export leaves nothing half written and replaces nothing."""
     if format not in FORMATS:
         raise ValueError(f"unknown export format {format!r}; valid: {', '.join(FORMATS)}")
+    if batch is not None:
+        if format != "onnx":
+            raise ValueError("only an ONNX file can fix its batch size; a TorchScript file "
+                             "takes any batch")
+        if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+            raise ValueError(f"batch must be a positive integer, got {batch!r}")
     path = Path(path)
     if path.exists() and not overwrite:
         raise FileExistsError(f"{str(path)!r} already exists; choose another --out, or pass "
@@ -97,19 +108,19 @@ def export(predictor: Predictor, path: str | Path, format: str, *, overwrite: bo
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(f".{path.name}.partial")
     try:
-        _write(predictor, partial, format)
+        _write(predictor, partial, format, batch)
         os.replace(partial, path)
     finally:
         partial.unlink(missing_ok=True)
     return path
 
 
-def _write(predictor: Predictor, path: Path, format: str) -> None:
+def _write(predictor: Predictor, path: Path, format: str, batch: int | None) -> None:
     module = GlobalGenerator(predictor)
     protocol = predictor.protocol
-    # Batch 2, not 1, so that nothing specialises on a batch of one.
-    example = torch.zeros(2, protocol.observed_frames, predictor.skeleton.num_joints, 3)
-    description = json.dumps(describe(predictor))
+    # A free batch is traced at 2, not 1, so that nothing specialises on a batch of one.
+    example = torch.zeros(batch or 2, protocol.observed_frames, predictor.skeleton.num_joints, 3)
+    description = json.dumps(describe(predictor, batch))
     with warnings.catch_warnings():
         # The model's shape checks become constants of the trace: true for any batch size.
         warnings.simplefilter("ignore", torch.jit.TracerWarning)
@@ -119,17 +130,18 @@ def _write(predictor: Predictor, path: Path, format: str) -> None:
                 traced = torch.jit.trace(module, example)
             torch.jit.save(traced, str(path), _extra_files={"dmmgan.json": description})
         else:
-            _export_onnx(module, example, path, description)
+            _export_onnx(module, example, path, description, free_batch=batch is None)
 
 
-def _export_onnx(module: nn.Module, example: torch.Tensor, path: Path, description: str) -> None:
+def _export_onnx(module: nn.Module, example: torch.Tensor, path: Path, description: str, *,
+                 free_batch: bool) -> None:
     try:
         import onnx
     except ImportError as error:
         raise ValueError("ONNX export needs the onnx package: pip install 'dmmgan[export]'") from error
     torch.onnx.export(module, (example,), str(path), dynamo=False, opset_version=ONNX_OPSET,
                       input_names=["history"], output_names=["joints"],
-                      dynamic_axes={"history": {0: "batch"}, "joints": {0: "batch"}})
+                      dynamic_axes={"history": {0: "batch"}, "joints": {0: "batch"}} if free_batch else None)
     model = onnx.load(str(path))
     entry = model.metadata_props.add()
     entry.key, entry.value = "dmmgan", description
