@@ -40,6 +40,8 @@ for name in h36m-dmmgan-v11a-2proc h36m-dmmgan-v11c-2proc; do
 done
 $python benchmarks/validate_realism.py --data "$data" "$runs"/h36m-dmmgan-v11[ac]-2proc/best.pt > "$runs/results/s11-val.json"
 $python benchmarks/sample_groups.py --data "$data" --explorers 5 "$runs"/h36m-dmmgan-v11[ac]-2proc/best.pt > "$runs/results/s11-groups-val.json"
+$dmmgan evaluate --checkpoint "$runs/h36m-dmmgan-v11a-2proc/best.pt" --data "$data" --json "$runs/results/s11-h36m-dmmgan-v11a-2proc.json"
+$python benchmarks/sample_groups.py --data "$data" --explorers 5 --split test "$runs"/h36m-dmmgan-v11a-2proc/best.pt > "$runs/results/s11-groups-test.json"
 # Session 10 (issue 9): which way the person faces. Arms A (session 9's row), B (+ rotation
 # augmentation) and C (heading = "facing") with subject S8 held out for validation; the chosen
 # arm on all five subjects (v10d, the row); the figures of each in a world turned about the
