@@ -97,10 +97,9 @@ class Worker:
                 self.onnx = self._onnx_session(export(self.predictor, Path(folder) / "model.onnx", "onnx"))
                 try:  # a file of a fixed batch of 1, where the code can write one
                     fixed = export(self.predictor, Path(folder) / "one.onnx", "onnx", batch=1)
-                except TypeError:
-                    self.onnx_batch_1 = None
-                else:
                     self.onnx_batch_1 = self._onnx_session(fixed)
+                except TypeError:
+                    pass
         self.history_tensor = torch.from_numpy(np.ascontiguousarray(self.history[None]))
         self.stream = streaming_call(self.predictor, self.motion)
 

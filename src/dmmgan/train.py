@@ -405,13 +405,14 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
             if cfg.explorer_pull_weight > 0:
                 # Every explorer of a window with a pseudo future, pulled to its nearest one.
                 explorers = torch.nonzero(explorer_samples(trainer, pose.device)).squeeze(1)  # (E,)
-                with torch.no_grad():
-                    nearest = losses.nearest_futures(distance, valid)[:, explorers]  # (B, E)
+                nearest = losses.nearest_futures(distance, valid)[:, explorers]  # (B, E)
                 pulled = futures[rows[:, None], nearest]  # (B, E, T, P)
                 has = valid.any(dim=1, keepdim=True).expand_as(nearest)  # (B, E)
-                count = mean_count(has.sum(), trainer.processes) if trainer.processes.distributed else None
+                pull_count = (mean_count(has.sum(), trainer.processes)
+                              if trainer.processes.distributed else None)
                 terms["explorer_pull"] = losses.multimodal_loss(
-                    pose, pulled, has, match=explorers.expand_as(nearest), weights=weights, count=count)
+                    pose, pulled, has, match=explorers.expand_as(nearest), weights=weights,
+                    count=pull_count)
                 factors["explorer_pull"] = cfg.explorer_pull_weight
             pulls = match.shape[1] // futures.shape[1]  # samples each future pulls
             futures, valid = futures.repeat(1, pulls, 1, 1), valid.repeat(1, pulls)
