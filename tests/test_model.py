@@ -296,43 +296,6 @@ def test_projected_rollouts_keep_the_observed_bone_lengths(skeleton_15) -> None:
     assert DMMGAN(dataclasses.replace(config, bone_lengths="free")).pose_module.projection is None
 
 
-@pytest.mark.parametrize("share_generators", [True, False])
-def test_inference_rollouts_follow_changed_weights_and_statistics(skeleton_15, share_generators: bool) -> None:
-    """Without autograd the roll-outs keep their folded weights between calls; an in-place
-    change of a weight (an optimiser step), new statistics or a new dtype must still reach
-    the futures, which then equal those computed afresh with autograd."""
-    config = tiny_config(num_joints=15, num_samples=3, parents=skeleton_15.parents,
-                         share_generators=share_generators)
-    model = DMMGAN(config).eval()
-    stats = {"pose_mean": torch.randn(config.pose_dim) * 0.3, "pose_std": torch.full((config.pose_dim,), 0.2)}
-    model.use_statistics(stats)
-    obs_pose, obs_hip = observed(config, batch=2)
-
-    def fresh() -> torch.Tensor:
-        with torch.enable_grad():
-            return model(obs_pose, obs_hip)[0].detach()
-
-    with torch.no_grad():
-        before = model(obs_pose, obs_hip)[0]
-        torch.testing.assert_close(model(obs_pose, obs_hip)[0], before, rtol=0, atol=0)
-        torch.testing.assert_close(before, fresh())
-        head = model.pose_module.generators[0].head.bias if share_generators else model.pose_module.bank.head_bias
-        head.add_(0.1)
-        changed = model(obs_pose, obs_hip)[0]
-    assert not torch.allclose(changed, before, atol=1e-3)
-    torch.testing.assert_close(changed, fresh())
-    model.use_statistics({**stats, "pose_std": stats["pose_std"] * 1.5})
-    with torch.no_grad():
-        rescaled = model(obs_pose, obs_hip)[0]
-    assert not torch.allclose(rescaled, changed, atol=1e-3)
-    torch.testing.assert_close(rescaled, fresh())
-    model.double()
-    with torch.no_grad():
-        exact = model(obs_pose.double(), obs_hip.double())[0]
-    assert exact.dtype == torch.float64
-    torch.testing.assert_close(exact.float(), rescaled, atol=1e-4, rtol=1e-4)
-
-
 @pytest.mark.parametrize("masked", [False, True])
 @pytest.mark.parametrize("heads", [4, 1])
 def test_the_eval_encoder_equals_torchs_transformer_layers(masked: bool, heads: int) -> None:

@@ -1,4 +1,5 @@
-"""The predictor's CPU thread policy: one thread for small calls, set and restored per call."""
+"""The predictor's CPU policy: one thread for small calls, set and restored per call, and a
+large call in chunks that give the futures of one call."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 
+from dmmgan import predict
 from dmmgan.predict import SINGLE_THREAD_ROLLOUTS, Predictor, torch_threads
 from dmmgan.protocols import get_protocol
 from dmmgan.streaming import StreamingPredictor
@@ -73,6 +75,16 @@ def test_num_threads_overrides_the_policy(tiny_predictor, histories, two_threads
     for bad in (0, -1, 1.5, True):
         with pytest.raises(ValueError, match="num_threads"):
             recording(tiny_predictor, num_threads=bad)
+
+
+def test_a_large_call_runs_in_chunks_with_the_same_futures(tiny_predictor, histories, monkeypatch):
+    whole = tiny_predictor.predict_numpy(histories)
+    monkeypatch.setattr(predict, "CHUNK_ROLLOUTS", 7 * tiny_predictor.num_samples)
+    predictor = recording(tiny_predictor)
+    chunked = predictor.predict_numpy(histories)
+    assert len(predictor.model.seen) == 6  # 40 histories in chunks of 7
+    assert chunked.shape == whole.shape
+    np.testing.assert_allclose(chunked, whole, atol=1e-5, rtol=0)
 
 
 def test_torch_threads_restores_the_count_after_an_error(two_threads):

@@ -257,40 +257,14 @@ def fused_encoder_layer(layer: nn.TransformerEncoderLayer, x: Tensor) -> Tensor:
         None, None)
 
 
-class InferenceCache:
-    """A value computed from some tensors (weights folded together before a roll-out), kept
-    between calls without autograd for as long as those tensors are unchanged: the same
-    storage and no in-place change since (an optimiser step, ``load_state_dict`` or
-    ``use_statistics`` bumps a tensor's version, ``.to()`` gives new storage). With autograd
-    it is computed afresh every call, so that gradients reach the parameters."""
-
-    def __init__(self) -> None:
-        self.key: tuple | None = None
-        self.value: object = None
-
-    def get(self, tensors: tuple[Tensor, ...], compute: Callable[[], object]) -> object:
-        if torch.is_grad_enabled():
-            return compute()
-        key = tuple((tensor.data_ptr(), tensor._version, tensor.dtype) for tensor in tensors)
-        if key != self.key:
-            self.key, self.value = key, compute()
-        return self.value
-
-
 class BodyProjection(nn.Module):
     """Rebuilds normalised poses from their bone directions and given bone lengths.
 
     A pose ``x`` (the ``J - 1`` non-root joints relative to the root) has one bone per non-root
     joint ``c``: ``b_c = x_c - x_parent(c)`` (``x_root = 0``), i.e. ``b = D x``. The projection
     keeps each bone's direction, sets its length, and sums the bones back along the chain,
-    ``x = D^-1 b``. Both maps are fixed matrices.
-
-    The roll-outs work in *bone space*: each frame as its bone vectors in metres, flattened
-    (``(..., P)``, bone ``c`` at ``3c .. 3c+2``). The maps from and to the normalised poses are
-    linear, so they fold into the generators' input and output weights (:meth:`fold_input`,
-    :meth:`fold_output`), and a step of a roll-out only sets the lengths
-    (:meth:`length_setter`): four element-wise operations instead of four products and seven
-    element-wise ones (benchmarks/latency.py, docs/RESULTS.md session 12).
+    ``x = D^-1 b``. Both maps are fixed matrices, so the projection is two small matrix
+    products and a normalisation, cheap enough to run at every step of a roll-out.
 
     The poses are z-scores: :meth:`use_statistics` gives the normalisation (not saved in the
     state dict; the checkpoint's normalizer sets it, see :class:`~dmmgan.predict.Predictor`).
@@ -304,12 +278,17 @@ class BodyProjection(nn.Module):
             if parent > 0:
                 difference[child, parent - 1] = -1.0
         # D and D^-1 on flattened rows (P = 3 (J-1) features, joint j at 3j .. 3j+2), as
-        # right-hand factors: (..., P) @ (P, P).
+        # right-hand factors: one (M, P) @ (P, P) product each, the fewest calls a roll-out
+        # step can make (an einsum over (J-1, 3) views was several times slower at batch 1).
         eye = torch.eye(3)
         self.register_buffer("to_bones", torch.kron(difference, eye).t().contiguous(),
                              persistent=False)  # (P, P)
         self.register_buffer("to_joints", torch.kron(torch.linalg.inv(difference).contiguous(), eye).t().contiguous(),
                              persistent=False)  # (P, P)
+        # Sums each bone's 3 coordinates: (M, P) @ (P, J-1), and back: (M, J-1) @ (J-1, P).
+        per_bone = torch.kron(torch.eye(count), torch.ones(3, 1))
+        self.register_buffer("per_bone", per_bone, persistent=False)  # (P, J-1)
+        self.register_buffer("per_coordinate", per_bone.t().contiguous(), persistent=False)  # (J-1, P)
         self.register_buffer("mean", torch.zeros(count * 3), persistent=False)  # (P,)
         self.register_buffer("std", torch.ones(count * 3), persistent=False)  # (P,)
         # Metres -> z-scores as one element-wise offset + joints * inverse_std, (P,) each.
@@ -323,62 +302,37 @@ class BodyProjection(nn.Module):
         self.inverse_std.copy_(1.0 / self.std)
         self.offset.copy_(-self.mean * self.inverse_std)
 
-    def statistics(self) -> tuple[Tensor, ...]:
-        """The buffers that the folded weights of a roll-out depend on."""
-        return self.mean, self.std, self.inverse_std, self.offset
-
-    def to_bone_space(self, pose: Tensor) -> Tensor:
-        """Normalised ``pose (..., P)`` -> its bones in metres, flattened ``(..., P)``, in
-        float32 under autocast too: a roll-out's state stays float32 (bfloat16 keeps 3 digits)."""
-        with torch.autocast(pose.device.type, enabled=False):
-            return torch.addcmul(self.mean, pose.float(), self.std) @ self.to_bones
-
-    def from_bone_space(self, bones: Tensor) -> Tensor:
-        """Flattened ``bones (..., P)`` in metres -> the normalised pose ``(..., P)``."""
-        # The product sees metres, not z-scores, and the normalisation stays element-wise:
-        # under bfloat16 autocast the product rounds to 3 digits, and folding the statistics
-        # into D^-1 doubled the error of the bodies (measured).
-        return torch.addcmul(self.offset, bones @ self.to_joints, self.inverse_std)
-
     def bones(self, pose: Tensor) -> Tensor:
         """Normalised ``pose (..., P)`` -> bone vectors in metres ``(..., J-1, 3)``."""
-        return self.to_bone_space(pose).unflatten(-1, (-1, 3))
+        return ((pose * self.std + self.mean) @ self.to_bones).unflatten(-1, (-1, 3))
 
     def lengths(self, pose: Tensor) -> Tensor:
         """Normalised observed ``pose (B, T_obs, P)`` -> mean bone lengths ``(B, J-1)``, metres."""
         return torch.linalg.vector_norm(self.bones(pose), dim=-1).mean(dim=1)
 
     def forward(self, pose: Tensor, lengths: Tensor) -> Tensor:
-        """Normalised ``pose (..., P)``, ``lengths (..., J-1)`` -> normalised ``(..., P)``."""
-        return self.from_bone_space(self.length_setter(lengths)(self.to_bone_space(pose)))
+        """Normalised ``pose (M, P)``, ``lengths (M, J-1)`` -> normalised ``(M, P)``."""
+        return self.step(lengths)(pose)
 
-    def fold_input(self, weight: Tensor) -> tuple[Tensor, Tensor]:
-        """A right-hand factor ``weight (..., P, K)`` that maps normalised poses to K features
-        -> the factor and the bias ``(..., P, K)``, ``(..., K)`` that map bones in metres to the
-        same features: ``pose @ weight == bones @ factor + bias``. Float32 under autocast too."""
-        with torch.autocast(weight.device.type, enabled=False):
-            return (self.to_joints * self.inverse_std) @ weight, self.offset @ weight
+    def step(self, lengths: Tensor) -> Callable[[Tensor], Tensor]:
+        """The projection onto ``lengths (M, J-1)`` as a function of one normalised ``pose
+        (M, P) -> (M, P)``, for the steps of a roll-out: it holds the buffers itself, where a
+        module call and its attribute look-ups cost about 5 us a step (measured)."""
+        mean, std, to_bones, per_bone = self.mean, self.std, self.to_bones, self.per_bone
+        per_coordinate, to_joints = self.per_coordinate, self.to_joints
+        offset, inverse_std = self.offset, self.inverse_std
 
-    def fold_output(self, weight: Tensor, bias: Tensor) -> tuple[Tensor, Tensor]:
-        """A right-hand factor ``weight (..., H, P)`` and ``bias (..., P)`` that give changes of
-        the normalised pose -> those that give the same changes of the bones, in metres.
-        Float32 under autocast too."""
-        with torch.autocast(weight.device.type, enabled=False):
-            return (weight * self.std) @ self.to_bones, (bias * self.std) @ self.to_bones
+        def project(pose: Tensor) -> Tensor:
+            # The products see metres, not z-scores, and the normalisation stays element-wise:
+            # under bfloat16 autocast the products round to 3 digits, and folding the
+            # statistics into their matrices doubled the error of the bodies (measured).
+            bones = torch.addcmul(mean, pose, std) @ to_bones  # (M, P), metres
+            # Flat rows throughout, no (M, J-1, 3) views: fewer operations a roll-out step.
+            scale = lengths * ((bones * bones) @ per_bone).clamp_min(1e-12).rsqrt()  # (M, J-1)
+            joints = (bones * (scale @ per_coordinate)) @ to_joints  # (M, P), metres
+            return torch.addcmul(offset, joints, inverse_std)
 
-    @staticmethod
-    def length_setter(lengths: Tensor) -> Callable[[Tensor], Tensor]:
-        """The projection onto ``lengths (..., J-1)`` in bone space, as a function of flattened
-        ``bones (..., P) -> (..., P)`` for the steps of a roll-out (a closure: a module call and
-        its attribute look-ups cost about 5 us a step, measured)."""
-        lengths = lengths[..., None]  # (..., J-1, 1)
-
-        def set_lengths(bones: Tensor) -> Tensor:
-            vectors = bones.unflatten(-1, (-1, 3))  # (..., J-1, 3)
-            norms = torch.linalg.vector_norm(vectors, dim=-1, keepdim=True).clamp_min(1e-6)
-            return (vectors * (lengths / norms)).flatten(-2)
-
-        return set_lengths
+        return project
 
 
 class PoseGenerator(nn.Module):
@@ -393,24 +347,6 @@ class PoseGenerator(nn.Module):
         self.init_hidden = nn.Linear(prior_dim, hidden)
         self.cell = nn.GRUCell(pose_dim + prior_dim, hidden)
         self.head = nn.Linear(hidden, pose_dim)
-        self.step_weights_cache = InferenceCache()
-
-    def step_weights(self, projection: BodyProjection | None) -> tuple[Tensor, ...]:
-        """The factors and biases of a roll-out's steps, from the parameters: ``prior_weight
-        (Z, 3H)`` and ``prior_bias (3H,)``, the prior's (and, in bone space, the pose
-        offset's) share of the input gates; ``pose_weight (3H, P)``, the previous frame's, as
-        torch.gru_cell takes it; the head's ``(H, P)`` and ``(P,)``. With ``projection`` they
-        act on and give bones in metres (:meth:`BodyProjection.fold_input`)."""
-        cell, pose_dim = self.cell, self.head.out_features
-        pose_weight, prior_weight = cell.weight_ih.split([pose_dim, cell.input_size - pose_dim], dim=1)
-        pose_weight, prior_bias = pose_weight.t(), cell.bias_ih  # (P, 3H), (3H,)
-        head_weight, head_bias = self.head.weight.t(), self.head.bias  # (H, P), (P,)
-        if projection is not None:
-            pose_weight, pose_bias = projection.fold_input(pose_weight)
-            prior_bias = prior_bias + pose_bias
-            head_weight, head_bias = projection.fold_output(head_weight, head_bias)
-        return (prior_weight.t(), prior_bias, pose_weight.t().contiguous(),
-                head_weight.contiguous(), head_bias)
 
     def forward(
         self,
@@ -431,33 +367,29 @@ class PoseGenerator(nn.Module):
         when given, turns every predicted frame into a valid body with those bone lengths
         before it is output and fed back. Returns ``(M, steps, P)``.
         """
-        weights = self.step_weights_cache.get(
-            (*self.parameters(), *(() if projection is None else projection.statistics())),
-            lambda: self.step_weights(projection))
-        prior_weight, prior_bias, pose_weight, head_weight, head_bias = weights
+        cell, pose_dim = self.cell, self.head.out_features
         # Each step is one torch.gru_cell (a single call, where the same GRU written as
         # products and gates is a dozen from Python). The prior's share of the input gates
         # does not change from step to step: it is computed once and passed as the input bias.
-        prior_gates = torch.addmm(prior_bias, prior, prior_weight)  # (M, 3H), every step
-        previous = last_pose  # (M, P)
-        if projection is not None:  # roll out in bone space (BodyProjection)
-            previous = projection.to_bone_space(previous)
-            teacher = None if teacher is None else projection.to_bone_space(teacher)
-        set_lengths = None if projection is None else projection.length_setter(lengths)
+        pose_weight, prior_weight = cell.weight_ih.split([pose_dim, cell.input_size - pose_dim], dim=1)
+        pose_weight = pose_weight.contiguous()  # (3H, P)
+        prior_gates = torch.addmm(cell.bias_ih, prior, prior_weight.t())  # (M, 3H), every step
+        head_weight = self.head.weight.t().contiguous()  # (H, P)
         # Everything the steps read is a local: a module attribute costs about 0.5 us a look-up.
-        weight_hh, bias_hh = self.cell.weight_hh, self.cell.bias_hh
+        weight_hh, bias_hh, head_bias = cell.weight_hh, cell.bias_hh, self.head.bias
+        project = None if projection is None else projection.step(lengths)
         h = torch.tanh(self.init_hidden(prior))  # (M, H)
+        previous = last_pose  # (M, P)
         outputs = []
         for t in range(steps):
             h = torch.gru_cell(previous, h, pose_weight, weight_hh, prior_gates, bias_hh)
             previous = previous + torch.addmm(head_bias, h, head_weight)  # previous + delta
-            if set_lengths is not None:
-                previous = set_lengths(previous)
+            if project is not None:
+                previous = project(previous)
             outputs.append(previous)
             if feed_teacher is not None and t + 1 < steps:
                 previous = torch.where(feed_teacher[:, t, None], teacher[:, t], previous)
-        rollout = torch.stack(outputs, dim=1)  # (M, steps, P)
-        return rollout if projection is None else projection.from_bone_space(rollout)
+        return torch.stack(outputs, dim=1)
 
 
 class GeneratorBank(nn.Module):
@@ -489,29 +421,6 @@ class GeneratorBank(nn.Module):
         self.bias_hh = uniform(3 * hidden, fan_in=hidden)
         self.head_weight = uniform(pose_dim, hidden, fan_in=hidden)
         self.head_bias = uniform(pose_dim, fan_in=hidden)
-        self.step_weights_cache = InferenceCache()
-
-    def step_weights(self, projection: BodyProjection | None) -> tuple[Tensor, ...]:
-        """The right-hand factors and biases a roll-out multiplies by, from the parameters:
-        ``prior_weight (N, Z, 3H)`` and ``prior_bias (N, 1, 3H)``, the prior's (and, in bone
-        space, the pose offset's) share of the input gates; ``pose_weight (N, P, 3H)``, the
-        previous frame's; ``state_weight (N, H, P + 3H)`` and ``state_bias (N, 1, P + 3H)``:
-        the state ``h`` of step ``t`` gives both that step's pose change (the head) and the
-        hidden gates of step ``t + 1``, one batched product a step. With ``projection`` they
-        act on and give bones in metres (:meth:`BodyProjection.fold_input`)."""
-        pose_weight, prior_weight = self.weight_ih.split(
-            [self.pose_dim, self.weight_ih.shape[-1] - self.pose_dim], dim=-1)
-        pose_weight = pose_weight.transpose(1, 2)  # (N, P, 3H)
-        prior_bias = self.bias_ih[:, None]  # (N, 1, 3H)
-        head_weight, head_bias = self.head_weight.transpose(1, 2), self.head_bias[:, None]
-        if projection is not None:
-            pose_weight, pose_bias = projection.fold_input(pose_weight)
-            prior_bias = prior_bias + pose_bias[:, None]
-            head_weight, head_bias = projection.fold_output(head_weight, head_bias)
-        state_weight = torch.cat([head_weight, self.weight_hh.transpose(1, 2)], dim=-1)
-        state_bias = torch.cat([head_bias, self.bias_hh[:, None]], dim=-1)
-        return (prior_weight.transpose(1, 2), prior_bias, pose_weight.contiguous(),
-                state_weight, state_bias)
 
     def forward(
         self,
@@ -529,40 +438,35 @@ class GeneratorBank(nn.Module):
         feed_teacher ``(N, M, steps - 1)`` bool, ``lengths (N, M, J-1)``: as for
         :meth:`PoseGenerator.forward`. Returns ``(N, M, steps, P)``.
         """
-        hidden = self.weight_hh.shape[1] // 3
-        weights = self.step_weights_cache.get(
-            (*self.parameters(), *(() if projection is None else projection.statistics())),
-            lambda: self.step_weights(projection))
-        prior_weight, prior_bias, pose_weight, state_weight, state_bias = weights
+        groups, rows = prior.shape[:2]
+        pose_weight, prior_weight = self.weight_ih.split(
+            [self.pose_dim, self.weight_ih.shape[-1] - self.pose_dim], dim=-1)
+        pose_weight = pose_weight.transpose(1, 2)  # (N, P, 3H)
+        weight_hh = self.weight_hh.transpose(1, 2)  # (N, H, 3H)
+        bias_hh = self.bias_hh[:, None]  # (N, 1, 3H)
+        head_weight = self.head_weight.transpose(1, 2)  # (N, H, P)
+        head_bias = self.head_bias[:, None]  # (N, 1, P)
         # As in PoseGenerator: the prior's share of the input gates is the same every step.
-        prior_gates = torch.baddbmm(prior_bias, prior, prior_weight)  # (N, M, 3H)
+        prior_gates = torch.baddbmm(self.bias_ih[:, None], prior, prior_weight.transpose(1, 2))
         h = torch.tanh(torch.baddbmm(self.init_bias[:, None], prior,
                                      self.init_weight.transpose(1, 2)))  # (N, M, H)
+        project = None if projection is None else projection.step(lengths.flatten(0, 1))
         previous = last_pose  # (N, M, P)
-        if projection is not None:  # roll out in bone space (BodyProjection)
-            previous = projection.to_bone_space(previous)
-            teacher = None if teacher is None else projection.to_bone_space(teacher)
-        set_lengths = None if projection is None else projection.length_setter(lengths)
-        pose_dim = self.pose_dim
-        hiddens = torch.baddbmm(self.bias_hh[:, None], h, self.weight_hh.transpose(1, 2))  # (N, M, 3H)
         outputs = []
         for t in range(steps):
-            inputs = torch.baddbmm(prior_gates, previous, pose_weight)  # (N, M, 3H): r, z, n
-            # torch's GRU in five operations: (r, z) = sigmoid(.), n = tanh(i_n + r h_n),
-            # h = (1 - z) n + z h = lerp(n, h, z).
-            reset, update = torch.sigmoid(inputs[..., :2 * hidden] + hiddens[..., :2 * hidden]).chunk(2, -1)
-            candidate = torch.tanh(torch.addcmul(inputs[..., 2 * hidden:], reset, hiddens[..., 2 * hidden:]))
-            h = torch.lerp(candidate, h, update)
-            state = torch.baddbmm(state_bias, h, state_weight)  # (N, M, P + 3H)
-            previous = previous + state[..., :pose_dim]
-            hiddens = state[..., pose_dim:]
-            if set_lengths is not None:
-                previous = set_lengths(previous)
+            input_r, input_z, input_n = torch.baddbmm(prior_gates, previous, pose_weight).chunk(3, -1)
+            hidden_r, hidden_z, hidden_n = torch.baddbmm(bias_hh, h, weight_hh).chunk(3, -1)
+            reset = torch.sigmoid(input_r + hidden_r)
+            update = torch.sigmoid(input_z + hidden_z)
+            candidate = torch.tanh(input_n + reset * hidden_n)
+            h = candidate + update * (h - candidate)  # torch's GRU: (1 - z) n + z h
+            previous = previous + torch.baddbmm(head_bias, h, head_weight)
+            if project is not None:
+                previous = project(previous.flatten(0, 1)).view(groups, rows, -1)
             outputs.append(previous)
             if feed_teacher is not None and t + 1 < steps:
                 previous = torch.where(feed_teacher[:, :, t, None], teacher[:, :, t], previous)
-        rollout = torch.stack(outputs, dim=2)  # (N, M, steps, P)
-        return rollout if projection is None else projection.from_bone_space(rollout)
+        return torch.stack(outputs, dim=2)
 
 
 class PoseModule(nn.Module):

@@ -36,6 +36,10 @@ from dmmgan.skeleton import Skeleton
 # default: its small products finish before more threads pay for their start and their
 # synchronisation at each of the roll-out's few hundred operations. Past it, torch's count.
 SINGLE_THREAD_ROLLOUTS = 160
+# A larger call runs in chunks of at most this many roll-outs (64 histories at N = 10): the
+# hip module's encoder reads every roll-out as 20 tokens, and past a few hundred histories
+# its activations leave the caches (benchmarks/latency.py, throughput; docs/RESULTS.md).
+CHUNK_ROLLOUTS = 640
 
 
 @contextmanager
@@ -183,15 +187,21 @@ class Predictor:
         :meth:`threads_for`."""
         observed = np.asarray(observed, dtype=np.float64)
         origin = observed[:, -1:, :1]  # (B, 1, 1, 3)
+        chunk = max(1, CHUNK_ROLLOUTS // self.num_samples)
         with torch_threads(self.threads_for(len(observed), num_threads)):
-            history = torch.as_tensor((observed - origin).astype(np.float32), device=self.device)
-            history, turn = self.to_model_frame(history)
-            pose, hip = self.model(*self.encode(history))
-            local = self.decode(pose, hip, history[:, -1, 0]).float()  # about the origin
-            if turn is not None:
-                local = turned(local, turn, back=True)
-            local = local.cpu().numpy()
+            local = np.concatenate([self._predict_local((observed - origin)[start:start + chunk])
+                                    for start in range(0, max(len(observed), 1), chunk)])
         return local + origin[:, None]
+
+    def _predict_local(self, observed: np.ndarray) -> np.ndarray:
+        """``observed (B, T_obs, J, 3)`` about the origin (float64) -> ``(B, N, T_pred, J, 3)``."""
+        history = torch.as_tensor(observed.astype(np.float32), device=self.device)
+        history, turn = self.to_model_frame(history)
+        pose, hip = self.model(*self.encode(history))
+        local = self.decode(pose, hip, history[:, -1, 0]).float()  # about the origin
+        if turn is not None:
+            local = turned(local, turn, back=True)
+        return local.cpu().numpy()
 
     def __call__(self, history: np.ndarray | torch.Tensor, num_samples: int | None = None,
                  *, fps: float | None = None, num_threads: int | None = None) -> Prediction:
