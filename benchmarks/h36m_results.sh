@@ -32,6 +32,15 @@ train_both() {  # protocol config out: one run, two gloo processes of one thread
 }
 
 mkdir -p "$runs/results"
+# Session 12 (issues 9 and 13): session 11's explorer pull with the explorers' threshold at
+# 0.45 m (v12a), and the row with the critic and the floor prior on 3 samples (v12b);
+# validation realism and groups of both; the row's speed beside the code before it is
+# benchmarks/latency.py --baseline OLD/src (docs/RESULTS.md).
+for name in h36m-dmmgan-v12a-2proc h36m-dmmgan-v12b-2proc; do
+    train_both dmmgan $name $name
+done
+$python benchmarks/validate_realism.py --data "$data" "$runs"/h36m-dmmgan-v12[ab]-2proc/best.pt > "$runs/results/s12-val.json"
+$python benchmarks/sample_groups.py --data "$data" --explorers 5 "$runs"/h36m-dmmgan-v12[ab]-2proc/best.pt > "$runs/results/s12-groups-val.json"
 # Session 11 (issues 9 and 13): the row with a hip GRU of width 64 on the issue's whole
 # 60 minutes (v11a), and the same with every explorer pulled to its nearest pseudo future
 # (v11c); validation realism and groups of both; test, once, of the chosen one.
