@@ -85,6 +85,8 @@ def test_a_large_call_runs_in_chunks_with_the_same_futures(tiny_predictor, histo
     assert len(predictor.model.seen) == 6  # 40 histories in chunks of 7
     assert chunked.shape == whole.shape
     np.testing.assert_allclose(chunked, whole, atol=1e-5, rtol=0)
+    empty = predictor.predict_numpy(histories[:0])  # no history, no call, no error
+    assert empty.shape == (0, *whole.shape[1:]) and len(predictor.model.seen) == 6
 
 
 def test_torch_threads_restores_the_count_after_an_error(two_threads):

@@ -187,10 +187,13 @@ class Predictor:
         :meth:`threads_for`."""
         observed = np.asarray(observed, dtype=np.float64)
         origin = observed[:, -1:, :1]  # (B, 1, 1, 3)
+        if len(observed) == 0:
+            return np.zeros((0, self.num_samples, self.protocol.predicted_frames, *observed.shape[2:]))
+        about_origin = observed - origin
         chunk = max(1, CHUNK_ROLLOUTS // self.num_samples)
         with torch_threads(self.threads_for(len(observed), num_threads)):
-            local = np.concatenate([self._predict_local((observed - origin)[start:start + chunk])
-                                    for start in range(0, max(len(observed), 1), chunk)])
+            local = np.concatenate([self._predict_local(about_origin[start:start + chunk])
+                                    for start in range(0, len(observed), chunk)])
         return local + origin[:, None]
 
     def _predict_local(self, observed: np.ndarray) -> np.ndarray:
