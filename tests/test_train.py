@@ -473,3 +473,26 @@ def test_torch_in_gives_torch_out(tiny_predictor, synthetic_archive):
     assert from_torch.joints.device == torch.device("cpu") and isinstance(from_numpy.joints, np.ndarray)
     np.testing.assert_allclose(from_torch.joints.numpy(), from_numpy.joints, atol=1e-5)
     assert isinstance(from_torch.hip, torch.Tensor) and isinstance(from_torch.pose, torch.Tensor)
+
+
+def test_penalty_samples_take_the_penalty_at_fewer_samples(synthetic_archive):
+    from dmmgan.train import build_trainer, dmmgan_step, make_batch
+    from dmmgan.windows import make_windows
+
+    with pytest.raises(ConfigError, match="penalty_samples"):
+        RunConfig.from_dict({"train": {"critic_samples": 3, "penalty_samples": 4}})
+    protocol = get_protocol("dmmgan")
+    windows = make_windows(synthetic_archive, protocol, "train")
+
+    def step(penalty_samples: int) -> dict[str, float]:
+        torch.manual_seed(0)
+        config = RunConfig.from_dict({"train": {"batch_size": 8, "critic_samples": 3,
+                                                "penalty_samples": penalty_samples}})
+        trainer = build_trainer(config, protocol, synthetic_archive, windows)
+        return dmmgan_step(trainer, make_batch(trainer, windows))
+
+    every, all_three, first = step(0), step(3), step(1)
+    assert every == all_three  # 0 means all of critic_samples
+    # The same batch, samples and critic: the critic's scores agree, its penalty does not.
+    assert first["critic"] == pytest.approx(every["critic"], abs=1e-6)
+    assert np.isfinite(first["penalty"]) and first["penalty"] != every["penalty"]

@@ -81,6 +81,10 @@ class TrainConfig:
     gradient_penalty_weight: float = 10.0
     # Random samples per history that the critic judges (all N is costly, above all for N = 50).
     critic_samples: int = 1
+    # Of those, the ones per history at which the WGAN-GP penalty is taken (0: all of them).
+    # The penalty's double backward is the costliest part of the critic's update, and it
+    # regularises the critic's slope, for which one interpolate per history is enough.
+    penalty_samples: int = 0
     # Similarity loss (docs/MODEL.md). "hinge" (the default): the per-joint distance between
     # the closest pair of samples, summed over frames, against similarity_epsilon * T_pred;
     # "sequence": every pair of non-best samples at least similarity_epsilon *
@@ -193,6 +197,9 @@ class TrainConfig:
                      "critic_samples", "multimodal_futures", "multimodal_pool", "pose_prior_poses"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"train.{name} must be >= 1, got {getattr(self, name)}")
+        if not 0 <= self.penalty_samples <= self.critic_samples:
+            raise ConfigError(f"train.penalty_samples must be in [0, critic_samples = "
+                              f"{self.critic_samples}], got {self.penalty_samples}")
         if self.similarity_samples < 0:
             raise ConfigError(f"train.similarity_samples must be >= 0, got {self.similarity_samples}")
         if self.minutes < 0:

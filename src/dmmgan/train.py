@@ -361,13 +361,17 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
                                 torch.cat([predicted, batch["future_pose"][:, None]], 1)).float()  # (B, 2 + k, T, 3)
         fake = torch.cat([pose[rows[:, None], chosen], hip[:, 1:-1]], -1).flatten(0, 1)  # (B * k, T, P + 3)
         observed_k = observed.repeat_interleave(cfg.critic_samples, 0)
-        real_k = real.repeat_interleave(cfg.critic_samples, 0)
 
-        # Critic step (WGAN-GP).
-        critic_loss = losses.critic_loss(critic(observed_k, real_k).float(),
+        # Critic step (WGAN-GP). Each real future is scored once (the mean is that of k
+        # copies); the penalty is taken at the first penalty_samples of each history's k.
+        critic_loss = losses.critic_loss(critic(observed, real).float(),
                                          critic(observed_k, fake.detach()).float())
-        penalty = losses.gradient_penalty(lambda x: critic(observed_k, x).float(), real_k, fake,
-                                          alpha=_uniform(trainer, cfg.critic_samples).flatten())
+        k_penalty = cfg.penalty_samples or cfg.critic_samples
+        observed_p = observed.repeat_interleave(k_penalty, 0)
+        penalty = losses.gradient_penalty(
+            lambda x: critic(observed_p, x).float(), real.repeat_interleave(k_penalty, 0),
+            fake.unflatten(0, (batch_size, -1))[:, :k_penalty].flatten(0, 1),
+            alpha=_uniform(trainer, k_penalty).flatten())
     trainer.optimizers["critic"].zero_grad(set_to_none=True)
     (critic_loss + cfg.gradient_penalty_weight * penalty).backward()
     average_gradients(critic.parameters(), trainer.processes)
