@@ -1,25 +1,28 @@
 #!/usr/bin/env bash
-# The headline DMMGAN row of docs/RESULTS.md (benchmarks/configs/h36m-dmmgan-v3.toml, 4,500
-# steps, as on the CPU) trained on one GPU, then evaluated on the test split; prints the step
-# time, windows a second and the test figures as JSON (benchmarks/train_speed.py).
+# The headline DMMGAN row of docs/RESULTS.md (CONFIG, by default
+# benchmarks/configs/h36m-dmmgan-v11a-2proc.toml and its own step budget) trained on one GPU,
+# then evaluated on the test split; prints the step time, windows a second and the test
+# figures as JSON (benchmarks/train_speed.py).
 # NOT YET RUN ON A GPU: written and checked on a CPU-only machine (its CPU twin,
-# DEVICE=cpu STEPS=60, runs it end to end).
+# DEVICE=cpu STEPS=6 benchmarks/gpu.sh synthetic, runs it end to end).
 #   benchmarks/gpu.sh path/to/h36m_17j_50hz.npz [runs-folder]
 #   PRECISION=bf16 benchmarks/gpu.sh ...   # bfloat16 autocast (fp32 by default)
+#   CONFIG=benchmarks/configs/OTHER.toml STEPS=N benchmarks/gpu.sh ...
 set -euo pipefail
 data=${1:?usage: $0 path/to/h36m_17j_50hz.npz [runs-folder]}
 runs=${2:-runs}
 device=${DEVICE:-cuda}
 precision=${PRECISION:-fp32}
-steps=${STEPS:-4500}
+config=${CONFIG:-benchmarks/configs/h36m-dmmgan-v11a-2proc.toml}
 python=${PYTHON:-.venv/bin/python}
-out="$runs/gpu-h36m-dmmgan-v3-$device-$precision"
+out="$runs/gpu-$(basename "$config" .toml)-$device-$precision"
 mkdir -p "$runs"
 
-# --minutes 0 lifts the CPU run's 55-minute limit: the budget is the 4,500 steps alone.
-options=(--protocol dmmgan --config benchmarks/configs/h36m-dmmgan-v3.toml)
+# --minutes 0 lifts the CPU run's 60-minute limit: the budget is the config's steps (or STEPS).
+options=(--protocol dmmgan --config "$config")
+[ -n "${STEPS:-}" ] && options+=(--steps "$STEPS")
 [ -f "$out/last.pt" ] && options=(--resume)  # continue a killed run
-"$python" -m dmmgan train --data "$data" "${options[@]}" --out "$out" --steps "$steps" --minutes 0 \
+"$python" -m dmmgan train --data "$data" "${options[@]}" --out "$out" --minutes 0 \
     --device "$device" --precision "$precision" > "$out.log" 2>&1
 "$python" -m dmmgan evaluate --checkpoint "$out/best.pt" --data "$data" --device "$device" \
     --precision "$precision" --json "$out/test.json" > "$out-evaluate.log" 2>&1

@@ -496,3 +496,26 @@ def test_penalty_samples_take_the_penalty_at_fewer_samples(synthetic_archive):
     # The same batch, samples and critic: the critic's scores agree, its penalty does not.
     assert first["critic"] == pytest.approx(every["critic"], abs=1e-6)
     assert np.isfinite(first["penalty"]) and first["penalty"] != every["penalty"]
+
+
+def test_critic_from_the_explorers(synthetic_archive):
+    from dmmgan.train import build_trainer, critic_choices, dmmgan_step, make_batch
+    from dmmgan.windows import make_windows
+
+    with pytest.raises(ConfigError, match="critic_from"):
+        RunConfig.from_dict({"train": {"critic_from": "likely"}})
+    protocol = get_protocol("dmmgan")
+    windows = make_windows(synthetic_archive, protocol, "train")
+    with pytest.raises(ConfigError, match="similarity_samples"):
+        RunConfig.from_dict({"train": {"critic_from": "explorers"}}).resolved(protocol, synthetic_archive.skeleton)
+    config = RunConfig.from_dict({"train": {"batch_size": 64, "critic_samples": 3, "penalty_samples": 1,
+                                            "similarity_samples": 4, "critic_from": "explorers"}})
+    trainer = build_trainer(config, protocol, synthetic_archive, windows)
+    chosen = torch.cat([critic_choices(trainer) for _ in range(5)])
+    assert chosen.shape == (5 * 64, 3)
+    assert set(chosen.unique().tolist()) == {6, 7, 8, 9}  # the last 4 of N = 10, each drawn
+    trainer.config.train.critic_from = "all"
+    assert set(torch.cat([critic_choices(trainer) for _ in range(5)]).unique().tolist()) == set(range(10))
+    trainer.config.train.critic_from = "explorers"
+    values = dmmgan_step(trainer, make_batch(trainer, windows))
+    assert np.isfinite(values["critic"]) and np.isfinite(values["penalty"])

@@ -37,6 +37,7 @@ DERIVED_MODEL_FIELDS = ("num_joints", "observed_frames", "predicted_frames", "nu
 POSE_LOSSES = ("metric", "paper")
 SIMILARITY_SCALES = ("joint", "uniform")
 MULTIMODAL_MATCHES = ("nearest", "distinct", "explorers", "nearest-and-explorers")
+CRITIC_FROM = ("all", "explorers")
 
 
 class ConfigError(ValueError):
@@ -85,6 +86,11 @@ class TrainConfig:
     # The penalty's double backward is the costliest part of the critic's update, and it
     # regularises the critic's slope, for which one interpolate per history is enough.
     penalty_samples: int = 0
+    # Where the critic's samples are drawn: "all" N samples, or "explorers", the last
+    # similarity_samples (which must be set), whose bodies only the critic and the floor prior
+    # judge (the likely ones have the best-of-N and pseudo-future terms too). Drawn with
+    # replacement either way.
+    critic_from: str = "all"
     # Similarity loss (docs/MODEL.md). "hinge" (the default): the per-joint distance between
     # the closest pair of samples, summed over frames, against similarity_epsilon * T_pred;
     # "sequence": every pair of non-best samples at least similarity_epsilon *
@@ -187,6 +193,8 @@ class TrainConfig:
         if self.multimodal_match not in MULTIMODAL_MATCHES:
             raise ConfigError(f"unknown multimodal_match {self.multimodal_match!r}; valid: "
                               f"{', '.join(MULTIMODAL_MATCHES)}")
+        if self.critic_from not in CRITIC_FROM:
+            raise ConfigError(f"unknown critic_from {self.critic_from!r}; valid: {', '.join(CRITIC_FROM)}")
         if self.pose_loss not in POSE_LOSSES:
             raise ConfigError(f"unknown pose_loss {self.pose_loss!r}; valid: {', '.join(POSE_LOSSES)}")
         for name in ("multimodal_weight", "multimodal_threshold", "pose_prior_weight", "onset_weight",
@@ -281,6 +289,9 @@ class RunConfig:
                 and train.multimodal_weight > 0 and not train.similarity_samples):
             raise ConfigError(f"multimodal_match {train.multimodal_match!r} matches the futures to "
                               f"the explorers: set similarity_samples too")
+        if train.method == "dmmgan" and train.critic_from == "explorers" and not train.similarity_samples:
+            raise ConfigError("critic_from 'explorers' draws the critic's samples from the "
+                              "explorers: set similarity_samples too")
         if train.method == "dmmgan" and train.explorer_pull_weight > 0 and (
                 train.multimodal_weight == 0 or not train.similarity_samples):
             raise ConfigError("explorer_pull_weight pulls the explorers to the multimodal pseudo "

@@ -332,7 +332,7 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
     stats = trainer.predictor.stats
     observed = torch.cat([batch["observed_pose"], batch["observed_hip"]], -1)  # (B, T_obs, P + 3)
     real = torch.cat([batch["future_pose"], batch["future_hip"]], -1)  # (B, T_pred, P + 3)
-    batch_size, num_samples = real.shape[0], trainer.config.model.num_samples
+    batch_size = real.shape[0]
 
     with trainer.autocast():
         # The generator's pose samples, then hip trajectories for just the samples that the
@@ -351,9 +351,7 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
         variance = stats["pose_std"].pow(2)
         weights = variance / variance.mean() if cfg.pose_loss == "metric" else None
         rows = torch.arange(batch_size, device=pose.device)
-        chosen = batch_draw(trainer, lambda size: torch.randint(num_samples, size,
-                                                                generator=trainer.sampler),
-                            cfg.critic_samples)  # (B, k)
+        chosen = critic_choices(trainer)  # (B, k)
         predicted = torch.cat([pose[rows, best][:, None], pose[rows[:, None], chosen]], 1)  # (B, 1 + k, T, P)
         if trainer.config.model.detach_pose_for_hip:
             predicted = predicted.detach()
@@ -452,6 +450,17 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
         terms = {key: value.float() for key, value in terms.items()}
     values = _update(trainer, "generator", terms, factors, trainer.state.step / cfg.steps)
     return {**values, "critic": critic_loss.item(), "penalty": penalty.item()}
+
+
+def critic_choices(trainer: Trainer) -> torch.Tensor:
+    """The samples ``(B / K, k)`` long that the critic judges this step, ``k =
+    critic_samples`` per window, uniform over all N samples or over the explorers
+    (``critic_from``), with replacement."""
+    cfg, num_samples = trainer.config.train, trainer.config.model.num_samples
+    first = num_samples - cfg.similarity_samples if cfg.critic_from == "explorers" else 0
+    return first + batch_draw(trainer, lambda size: torch.randint(num_samples - first, size,
+                                                                  generator=trainer.sampler),
+                              cfg.critic_samples)
 
 
 def floor_margin(windows: WindowSet, *, seed: int, size: int = 20_000) -> float:
