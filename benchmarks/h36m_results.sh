@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces docs/RESULTS.md: trains its rows two at a time (one thread each, as measured) or
 # one at a time on both cores (`--nproc 2`), then evaluates every row once on the test split.
-# The rows of sessions 10, 9, 8, 7, 6, 5, 3 and 4 come first, in that order; the rows of sessions 1 and 2
+# The rows of sessions 13, 12, 11, 10, 9, 8, 7, 6, 5, 3 and 4 come first, in that order; the rows of sessions 1 and 2
 # were measured with the code of commit abd005c, whose defaults differ (check it out to
 # reproduce them exactly).
 #   benchmarks/h36m_results.sh path/to/h36m_17j_50hz.npz [runs-folder]
@@ -32,6 +32,19 @@ train_both() {  # protocol config out: one run, two gloo processes of one thread
 }
 
 mkdir -p "$runs/results"
+# Session 13 (issue 9): v12b at a cheaper critic update (v13a, the row), and the same with the
+# critic's samples drawn from the explorers (v13b); the step time of the rows; validation
+# realism and groups; test, once, of the chosen one.
+for name in h36m-dmmgan-v13a-2proc h36m-dmmgan-v13b-2proc; do
+    train_both dmmgan $name $name
+done
+$python benchmarks/step_profile.py --data "$data" --batch-size 32 --repeats 9 \
+    --config $configs/h36m-dmmgan-v11a-2proc.toml --config $configs/h36m-dmmgan-v12b-2proc.toml \
+    --config $configs/h36m-dmmgan-v13a-2proc.toml > "$runs/results/s13-step-profile.json"
+$python benchmarks/validate_realism.py --data "$data" "$runs"/h36m-dmmgan-v13[ab]-2proc/best.pt > "$runs/results/s13-val.json"
+$python benchmarks/sample_groups.py --data "$data" --explorers 5 "$runs"/h36m-dmmgan-v13[ab]-2proc/best.pt > "$runs/results/s13-groups-val.json"
+$dmmgan evaluate --checkpoint "$runs/h36m-dmmgan-v13a-2proc/best.pt" --data "$data" --json "$runs/results/s13-h36m-dmmgan-v13a-2proc.json"
+$python benchmarks/sample_groups.py --data "$data" --explorers 5 --split test "$runs"/h36m-dmmgan-v13a-2proc/best.pt > "$runs/results/s13-groups-test.json"
 # Session 12 (issues 9 and 13): session 11's explorer pull with the explorers' threshold at
 # 0.45 m (v12a), and the row with the critic and the floor prior on 3 samples (v12b);
 # validation realism and groups of both; the row's speed beside the code before it is

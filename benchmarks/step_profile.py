@@ -1,9 +1,12 @@
 """Where a DMMGAN training step spends its time: the parts of ``dmmgan_step``, timed apart.
 
     .venv/bin/python benchmarks/step_profile.py --data path/to/h36m.npz [--threads 1] [--repeats 7]
+        [--batch-size B] [--config benchmarks/configs/NAME.toml ...]
 
 Prints JSON: the median seconds of the whole step and of each part (forward and backward),
-for the default config and for the paper's (``benchmarks/configs/h36m-dmmgan-paper.toml``).
+for each ``--config`` (by default the default config and the paper's,
+``benchmarks/configs/h36m-dmmgan-paper.toml``), at its batch size or ``--batch-size`` (one
+process's share of a ``--nproc K`` run is ``batch_size / K``).
 """
 
 from __future__ import annotations
@@ -68,13 +71,20 @@ def main() -> None:
     parser.add_argument("--data", default="synthetic")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--batch-size", type=int, help="windows a step (default: the config's)")
+    parser.add_argument("--config", type=Path, action="append",
+                        help="a config to profile (repeatable; default: the defaults and the paper's)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     archive = load_archive(args.data)
     windows = make_windows(archive, get_protocol("dmmgan"), "train")
-    result = {"threads": args.threads, "data": args.data}
-    for name, config in (("default", RunConfig()), ("paper", RunConfig.load(PAPER))):
+    result = {"threads": args.threads, "data": args.data, "batch_size": args.batch_size}
+    configs = ([(path.stem, RunConfig.load(path)) for path in args.config] if args.config
+               else [("default", RunConfig()), ("paper", RunConfig.load(PAPER))])
+    for name, config in configs:
         config.train.num_threads = args.threads
+        if args.batch_size:
+            config.train.batch_size = args.batch_size
         result[name] = profile(config.resolved(windows.protocol, archive.skeleton), archive,
                                windows, args.repeats)
     print(json.dumps(result, indent=2))
