@@ -457,7 +457,7 @@ def critic_choices(trainer: Trainer) -> torch.Tensor:
     critic_samples`` per window, uniform over all N samples or over the explorers
     (``critic_from``), with replacement."""
     cfg, num_samples = trainer.config.train, trainer.config.model.num_samples
-    first = num_samples - cfg.similarity_samples if cfg.critic_from == "explorers" else 0
+    first = first_explorer(trainer) if cfg.critic_from == "explorers" else 0
     return first + batch_draw(trainer, lambda size: torch.randint(num_samples - first, size,
                                                                   generator=trainer.sampler),
                               cfg.critic_samples)
@@ -502,8 +502,13 @@ def multimodal_matches(trainer: Trainer, distance: torch.Tensor, valid: torch.Te
 def explorer_samples(trainer: Trainer, device: torch.device) -> torch.Tensor:
     """``(N,)`` bool: the samples the similarity loss spreads, the last ``similarity_samples``
     (all N when it is 0)."""
+    return torch.arange(trainer.config.model.num_samples, device=device) >= first_explorer(trainer)
+
+
+def first_explorer(trainer: Trainer) -> int:
+    """The index of the first explorer: ``N - similarity_samples`` (0 when it is 0)."""
     cfg, num_samples = trainer.config.train, trainer.config.model.num_samples
-    return torch.arange(num_samples, device=device) >= num_samples - (cfg.similarity_samples or num_samples)
+    return num_samples - (cfg.similarity_samples or num_samples)
 
 
 def similarity_excluded(trainer: Trainer, best: torch.Tensor) -> torch.Tensor | None:
