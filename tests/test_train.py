@@ -212,6 +212,45 @@ def test_a_facing_model_trains_on_windows_in_their_facing_frame(synthetic_archiv
                                atol=1e-4, rtol=0)
 
 
+def test_mirror_augmentation_mirrors_half_of_the_windows(synthetic_archive):
+    from dmmgan.model import ModelConfig
+    from dmmgan.train import build_trainer, make_batch
+    from dmmgan.config import TrainConfig
+    from dmmgan.windows import make_windows
+
+    protocol = get_protocol("dmmgan")
+    windows = make_windows(synthetic_archive, protocol, "train")
+    plain = make_batch(build_trainer(RunConfig(), protocol, synthetic_archive, windows), windows)
+    mirror = RunConfig(train=TrainConfig(augment_mirror=True))
+    batch = make_batch(build_trainer(mirror, protocol, synthetic_archive, windows), windows)
+    assert torch.equal(batch["window"], plain["window"])  # the same windows, drawn first
+    order = list(synthetic_archive.skeleton.mirror_order)
+    assert order[:7] == [0, 4, 5, 6, 1, 2, 3]
+    original, mirrored = plain["future_joints"], plain["future_joints"][:, :, order] * torch.tensor([-1.0, 1, 1])
+    same = (batch["future_joints"] - original).flatten(1).abs().amax(1) < 1e-5
+    flipped = (batch["future_joints"] - mirrored).flatten(1).abs().amax(1) < 1e-5
+    assert (same ^ flipped).all()  # every window is the original or its mirror image
+    assert 0.25 < flipped.float().mean() < 0.75
+    torch.testing.assert_close(batch["floor"], plain["floor"])  # heights unchanged
+    # In the facing frame a mirrored window faces the same way as every other one.
+    facing = RunConfig(model=ModelConfig(heading="facing"), train=TrainConfig(augment_mirror=True))
+    trainer = build_trainer(facing, protocol, synthetic_archive, windows)
+    batch = make_batch(trainer, windows)
+    stats = trainer.predictor.stats
+    last = (batch["observed_pose"][:, -1] * stats["pose_std"] + stats["pose_mean"]).unflatten(-1, (-1, 3))
+    assert (last[:, 0, 0] - last[:, 3, 0] > 0.05).all()  # RHip - LHip along +x
+
+
+def test_mirror_augmentation_needs_left_and_right(synthetic_archive):
+    from dmmgan.config import TrainConfig
+    from dmmgan.skeleton import Skeleton
+
+    asymmetric = Skeleton(name="chain", joint_names=("a", "b", "c"), parents=(-1, 0, 1))
+    config = RunConfig(train=TrainConfig(augment_mirror=True))
+    with pytest.raises(ConfigError, match="no left/right pairs"):
+        config.resolved(get_protocol("dmmgan"), asymmetric)
+
+
 def test_multimodal_pool_gives_close_futures_of_other_sequences(synthetic_archive):
     from dmmgan.multimodal import MultimodalPool, sequence_ids
     from dmmgan.representation import pose_vectors

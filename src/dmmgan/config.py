@@ -165,6 +165,10 @@ class TrainConfig:
     floor_weight: float = 0.0
     # Rotating each training window about the vertical axis by a random angle.
     augment_rotation: bool = False
+    # Mirroring each training window left to right with probability 1/2: x -> -x and every
+    # left joint swapped with its right one (the skeleton's symmetry pairs), so that the model
+    # sees each motion as the other side of the body would make it.
+    augment_mirror: bool = False
     log_every: int = 50
     validate_every: int = 500
     checkpoint_every: int = 250
@@ -296,6 +300,9 @@ class RunConfig:
                 train.multimodal_weight == 0 or not train.similarity_samples):
             raise ConfigError("explorer_pull_weight pulls the explorers to the multimodal pseudo "
                               "futures: it needs multimodal_weight > 0 and similarity_samples")
+        if train.augment_mirror and not skeleton.symmetry:
+            raise ConfigError(f"augment_mirror swaps left and right joints, and skeleton "
+                              f"{skeleton.name!r} has no left/right pairs")
         if getattr(self.model, "heading", "world") == "facing":
             if train.augment_rotation:
                 raise ConfigError("augment_rotation does nothing with heading = 'facing', which "

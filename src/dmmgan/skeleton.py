@@ -64,6 +64,19 @@ class Skeleton:
         """``(child, parent)`` pairs, one per non-root joint."""
         return tuple((child, parent) for child, parent in enumerate(self.parents) if parent >= 0)
 
+    @property
+    def mirror_order(self) -> tuple[int, ...]:
+        """The joint order of the mirror image: joint ``j`` of a body mirrored left to right is
+        joint ``mirror_order[j]`` of the original, each symmetry pair swapped (the others stay).
+
+        >>> H36M_17.mirror_order[:7]
+        (0, 4, 5, 6, 1, 2, 3)
+        """
+        order = list(range(self.num_joints))
+        for left, right in self.symmetry:
+            order[left], order[right] = right, left
+        return tuple(order)
+
     def bone_lengths(self, joints: np.ndarray) -> np.ndarray:
         """Bone lengths ``(..., J - 1)`` of global or hip-relative joints ``(..., J, 3)``."""
         return metrics.bone_lengths(np.asarray(joints), self.bones)

@@ -292,9 +292,15 @@ def make_batch(trainer: Trainer, windows: WindowSet) -> dict[str, torch.Tensor]:
                                                              generator=trainer.sampler))
     gathered = windows.gather(indices.cpu().numpy())  # (B, T, J, 3)
     # Each window's floor as the floor@Hs metric has it, below the last observed hip; a turn
-    # about the vertical (augment_rotation) leaves heights as they are.
+    # about the vertical (augment_rotation) or a mirror image (augment_mirror) leaves heights
+    # as they are.
     floor = floor_height(gathered[:, :t_obs]) - gathered[:, t_obs - 1, 0, 2]  # (B,)
     motion = torch.from_numpy(gathered).to(trainer.device)
+    if train.augment_mirror:  # x -> -x with left and right swapped, in half of the windows
+        flip = _uniform(trainer) < 0.5  # (B,)
+        order = list(trainer.archive.skeleton.mirror_order)
+        mirrored = motion[:, :, order] * motion.new_tensor([-1.0, 1.0, 1.0])
+        motion = torch.where(flip[:, None, None, None], mirrored, motion)
     if train.augment_rotation:
         angle = _uniform(trainer) * 2 * math.pi
         cos, sin, zero, one = angle.cos(), angle.sin(), torch.zeros_like(angle), torch.ones_like(angle)
