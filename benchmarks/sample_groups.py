@@ -6,8 +6,9 @@ With ``[train] similarity_samples = k`` the first N - k samples ("likely") are l
 terms and the last k ("explorers") are spread by the similarity loss; ``--explorers`` overrides
 k (a checkpoint without the split is reported as one group). Prints one JSON line per
 checkpoint: the mean pairwise distance (APD's) within the likely samples, within the
-explorers and between the two groups, the APD of all N, the best-of-N ADE of all samples and of
-each group alone, and each sample's share of wins (the validation split unless --split).
+explorers and between the two groups, the APD of all N, the best-of-N ADE and FDE of all samples
+and of each group alone, each sample's share of wins, and each sample's worth: the best-of-N ADE
+and FDE of the other N - 1 without it (the validation split unless --split).
 """
 
 from __future__ import annotations
@@ -57,7 +58,9 @@ def main() -> None:
         explorers = config.train.similarity_samples if args.explorers is None else args.explorers
         likely = np.arange(num_samples) < num_samples - explorers
         flat = pred_pose.reshape(len(pred_pose), num_samples, -1)
-        ade = metrics.frame_distances(pred_pose, true_pose).mean(-1)  # (W, N)
+        distance = metrics.frame_distances(pred_pose, true_pose)  # (W, N, T)
+        ade, fde = distance.mean(-1), distance[..., -1]  # (W, N) each
+        others = ~np.eye(num_samples, dtype=bool)  # row n: every sample but n
         print(json.dumps({
             "checkpoint": path, "split": args.split, "explorers": int((~likely).sum()),
             "apd": float(metrics.apd(pred_pose).mean()),
@@ -67,6 +70,11 @@ def main() -> None:
             "ade": float(ade.min(1).mean()),
             "ade_likely": float(ade[:, likely].min(1).mean()) if likely.any() else None,
             "ade_explorers": float(ade[:, ~likely].min(1).mean()) if (~likely).any() else None,
+            "fde": float(fde.min(1).mean()),
+            "fde_likely": float(fde[:, likely].min(1).mean()) if likely.any() else None,
+            "fde_explorers": float(fde[:, ~likely].min(1).mean()) if (~likely).any() else None,
+            "ade_without": [round(float(ade[:, keep].min(1).mean()), 4) for keep in others],
+            "fde_without": [round(float(fde[:, keep].min(1).mean()), 4) for keep in others],
             "wins": (np.bincount(ade.argmin(1), minlength=num_samples) / len(ade)).round(4).tolist(),
         }))
 
