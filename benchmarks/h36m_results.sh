@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces docs/RESULTS.md: trains its rows two at a time (one thread each, as measured) or
 # one at a time on both cores (`--nproc 2`), then evaluates every row once on the test split.
-# The rows of sessions 13, 12, 11, 10, 9, 8, 7, 6, 5, 3 and 4 come first, in that order; the rows of sessions 1 and 2
+# The rows of sessions 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 3 and 4 come first, in that order; the rows of sessions 1 and 2
 # were measured with the code of commit abd005c, whose defaults differ (check it out to
 # reproduce them exactly).
 #   benchmarks/h36m_results.sh path/to/h36m_17j_50hz.npz [runs-folder]
@@ -32,6 +32,17 @@ train_both() {  # protocol config out: one run, two gloo processes of one thread
 }
 
 mkdir -p "$runs/results"
+# Session 14 (issue 9): the row with 6 likely samples and 4 explorers (v14a, the row; it
+# trained with --minutes 85 on a day the machine ran 1.3 times slower, for its 6,000 steps);
+# validation realism and groups (each sample's worth: best-of-N without it) of v13a and v14a;
+# test, once, of v14a.
+$dmmgan train --nproc 2 --data "$data" --config $configs/h36m-dmmgan-v14a-2proc.toml --minutes 85 \
+    --out "$runs/h36m-dmmgan-v14a-2proc" > "$runs/h36m-dmmgan-v14a-2proc.log" 2>&1
+$python benchmarks/validate_realism.py --data "$data" "$runs/h36m-dmmgan-v14a-2proc/best.pt" > "$runs/results/s14-val.json"
+$python benchmarks/sample_groups.py --data "$data" "$runs/h36m-dmmgan-v13a-2proc/best.pt" > "$runs/results/s14-groups-v13a.json"
+$python benchmarks/sample_groups.py --data "$data" --explorers 4 "$runs/h36m-dmmgan-v14a-2proc/best.pt" > "$runs/results/s14-groups-v14a.json"
+$dmmgan evaluate --checkpoint "$runs/h36m-dmmgan-v14a-2proc/best.pt" --data "$data" --json "$runs/results/s14-h36m-dmmgan-v14a-2proc.json"
+$python benchmarks/sample_groups.py --data "$data" --explorers 4 --split test "$runs/h36m-dmmgan-v14a-2proc/best.pt" > "$runs/results/s14-groups-test.json"
 # Session 13 (issue 9): v12b at a cheaper critic update (v13a, the row), and the same with the
 # critic's samples drawn from the explorers (v13b); the step time of the rows; validation
 # realism and groups; test, once, of the chosen one.

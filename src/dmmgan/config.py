@@ -48,7 +48,7 @@ class ConfigError(ValueError):
 class TrainConfig:
     """The training loop's knobs. Defaults are those of session 5's DMMGAN, except for the
     budget (steps, minutes) and threads, which ``benchmarks/configs/*.toml`` set per run; the
-    session-13 row (``h36m-dmmgan-v13a-2proc.toml``) also sets ``critic_samples``,
+    session-14 row (``h36m-dmmgan-v14a-2proc.toml``) also sets ``critic_samples``,
     ``penalty_samples``, ``similarity_samples``, ``similarity_epsilon``, ``floor_weight``,
     ``multimodal_match``, ``multimodal_weight``, ``pose_prior_weight`` and ``[model]
     share_generators``, ``gru_hidden``, ``heading`` and ``hip_gru_hidden`` (docs/MODEL.md).
