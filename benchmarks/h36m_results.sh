@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces docs/RESULTS.md: trains its rows two at a time (one thread each, as measured) or
 # one at a time on both cores (`--nproc 2`), then evaluates every row once on the test split.
-# The rows of sessions 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 3 and 4 come first, in that order; the rows of sessions 1 and 2
+# The rows of sessions 15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 3 and 4 come first, in that order; the rows of sessions 1 and 2
 # were measured with the code of commit abd005c, whose defaults differ (check it out to
 # reproduce them exactly).
 #   benchmarks/h36m_results.sh path/to/h36m_17j_50hz.npz [runs-folder]
@@ -32,6 +32,20 @@ train_both() {  # protocol config out: one run, two gloo processes of one thread
 }
 
 mkdir -p "$runs/results"
+# Session 15 (issue 9): the row with mirror augmentation (v14b; its 6,000 steps took 91 minutes
+# on that day's machine: 85, then --resume --minutes 100 for the rest) and with 16 multimodal
+# futures in 3,000 steps (v15a); validation realism and groups of both; the row's trajectory
+# with its hip module fed the true pose, on validation and test.
+$dmmgan train --nproc 2 --data "$data" --config $configs/h36m-dmmgan-v14b-2proc.toml --minutes 100 \
+    --out "$runs/h36m-dmmgan-v14b-2proc" > "$runs/h36m-dmmgan-v14b-2proc.log" 2>&1
+train_both dmmgan h36m-dmmgan-v15a-2proc h36m-dmmgan-v15a-2proc
+$python benchmarks/validate_realism.py --data "$data" "$runs"/h36m-dmmgan-v1[45]?-2proc/best.pt > "$runs/results/s15-val.json"
+$python benchmarks/sample_groups.py --data "$data" --explorers 4 "$runs"/h36m-dmmgan-v14b-2proc/best.pt \
+    "$runs"/h36m-dmmgan-v15a-2proc/best.pt > "$runs/results/s15-groups-val.json"
+for split in val test; do
+    $python benchmarks/hip_given_pose.py --data "$data" --split $split "$runs/h36m-dmmgan-v14a-2proc/best.pt" \
+        > "$runs/results/s15-hip-given-pose-$split.json"
+done
 # Session 14 (issue 9): the row with 6 likely samples and 4 explorers (v14a, the row; it
 # trained with --minutes 85 on a day the machine ran 1.3 times slower, for its 6,000 steps);
 # validation realism and groups (each sample's worth: best-of-N without it) of v13a and v14a;
