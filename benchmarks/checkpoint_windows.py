@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import argparse
 from typing import Any
 
 import numpy as np
@@ -13,6 +14,16 @@ from dmmgan.data import MotionArchive
 from dmmgan.evaluate import realism_reference
 from dmmgan.protocols import Protocol
 from dmmgan.windows import WindowSet, make_windows
+
+
+def checkpoint_parser(doc: str) -> argparse.ArgumentParser:
+    """The arguments these scripts share: ``--data``, ``--split`` ("val", the default, or
+    "test") and one or more checkpoints; ``doc``'s first line describes the script."""
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser.add_argument("--data", required=True)
+    parser.add_argument("--split", choices=("val", "test"), default="val")
+    parser.add_argument("checkpoints", nargs="+")
+    return parser
 
 
 def checkpoint_windows(archive: MotionArchive, path: str, split: str

@@ -12,7 +12,6 @@ validation split unless ``--split`` says otherwise.
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from typing import Callable
@@ -20,7 +19,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from checkpoint_windows import checkpoint_windows, training_reference
+from checkpoint_windows import checkpoint_parser, checkpoint_windows, training_reference
 from dmmgan.data import load_archive
 from dmmgan.evaluate import evaluate
 from dmmgan.predict import Predictor
@@ -47,11 +46,8 @@ def turned(predict: Callable[[np.ndarray], np.ndarray], degrees: float) -> Calla
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", required=True)
-    parser.add_argument("--split", choices=("val", "test"), default="val")
+    parser = checkpoint_parser(__doc__)
     parser.add_argument("--angles", type=float, nargs="+", default=[0.0, 90.0, 180.0, 270.0])
-    parser.add_argument("checkpoints", nargs="+")
     args = parser.parse_args()
     torch.set_num_threads(1)
     archive = load_archive(args.data)

@@ -16,13 +16,12 @@ JSON line per checkpoint with, in metres (the validation split unless ``--split`
 
 from __future__ import annotations
 
-import argparse
 import json
 
 import numpy as np
 import torch
 
-from checkpoint_windows import checkpoint_windows
+from checkpoint_windows import checkpoint_parser, checkpoint_windows
 from dmmgan import metrics
 from dmmgan.data import load_archive
 from dmmgan.predict import Predictor
@@ -62,10 +61,7 @@ def hip_figures(predictor: Predictor, windows: np.ndarray, t_obs: int) -> dict[s
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", required=True)
-    parser.add_argument("--split", choices=("val", "test"), default="val")
-    parser.add_argument("checkpoints", nargs="+")
+    parser = checkpoint_parser(__doc__)
     args = parser.parse_args()
     torch.set_num_threads(1)
     archive = load_archive(args.data)

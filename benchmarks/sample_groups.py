@@ -13,14 +13,13 @@ and FDE of the other N - 1 without it (the validation split unless --split).
 
 from __future__ import annotations
 
-import argparse
 import json
 
 import numpy as np
 import torch
 
 from dmmgan import metrics
-from checkpoint_windows import checkpoint_windows
+from checkpoint_windows import checkpoint_parser, checkpoint_windows
 from dmmgan.data import load_archive
 from dmmgan.predict import Predictor
 from dmmgan.representation import pose_vectors
@@ -39,11 +38,8 @@ def mean_distance(flat: np.ndarray, first: np.ndarray, second: np.ndarray) -> fl
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", required=True)
-    parser.add_argument("--split", choices=("val", "test"), default="val")
+    parser = checkpoint_parser(__doc__)
     parser.add_argument("--explorers", type=int, default=None)
-    parser.add_argument("checkpoints", nargs="+")
     args = parser.parse_args()
     torch.set_num_threads(1)
     archive = load_archive(args.data)
