@@ -55,7 +55,7 @@ def hip_figures(predictor: Predictor, windows: np.ndarray, t_obs: int) -> dict[s
     given = metrics.frame_distances(hip_metres(true_pose_hip), true_hip)[:, 0]  # (W, T)
     figures |= {"ade_hip_true_pose": given.mean(-1), "fde_hip_true_pose": given[:, -1]}
     for name, trajectory in baselines.items():
-        distance = np.linalg.norm(trajectory - true_hip, axis=-1)  # (W, T)
+        distance = metrics.frame_distances(trajectory[:, None], true_hip)[:, 0]  # (W, T)
         figures |= {f"ade_{name}": distance.mean(-1), f"fde_{name}": distance[:, -1]}
     return figures
 
