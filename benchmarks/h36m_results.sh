@@ -32,6 +32,19 @@ train_both() {  # protocol config out: one run, two gloo processes of one thread
 }
 
 mkdir -p "$runs/results"
+# Session 16 (issue 9): v15a's config at the row's 6,000 steps (v16a, the row; 80 minutes on
+# that day's machine); validation realism and groups; test, once, with groups, pictures' data
+# and the hip module fed the true pose.
+$dmmgan train --nproc 2 --data "$data" --config $configs/h36m-dmmgan-v16a-2proc.toml --minutes 100 \
+    --out "$runs/h36m-dmmgan-v16a-2proc" > "$runs/h36m-dmmgan-v16a-2proc.log" 2>&1
+$python benchmarks/validate_realism.py --data "$data" "$runs/h36m-dmmgan-v16a-2proc/best.pt" > "$runs/results/s16-val.json"
+for split in val test; do
+    $python benchmarks/sample_groups.py --data "$data" --explorers 4 --split $split \
+        "$runs/h36m-dmmgan-v16a-2proc/best.pt" > "$runs/results/s16-groups-$split.json"
+done
+$dmmgan evaluate --checkpoint "$runs/h36m-dmmgan-v16a-2proc/best.pt" --data "$data" --json "$runs/results/s16-h36m-dmmgan-v16a-2proc.json"
+$python benchmarks/hip_given_pose.py --data "$data" --split test "$runs/h36m-dmmgan-v16a-2proc/best.pt" \
+    > "$runs/results/s16-hip-given-pose-test.json"
 # Session 15 (issue 9): the row with mirror augmentation (v14b; its 6,000 steps took 91 minutes
 # on that day's machine: 85, then --resume --minutes 100 for the rest) and with 16 multimodal
 # futures in 3,000 steps (v15a); validation realism and groups of both; the row's trajectory

@@ -48,10 +48,11 @@ class ConfigError(ValueError):
 class TrainConfig:
     """The training loop's knobs. Defaults are those of session 5's DMMGAN, except for the
     budget (steps, minutes) and threads, which ``benchmarks/configs/*.toml`` set per run; the
-    session-14 row (``h36m-dmmgan-v14a-2proc.toml``) also sets ``critic_samples``,
+    session-16 row (``h36m-dmmgan-v16a-2proc.toml``) also sets ``critic_samples``,
     ``penalty_samples``, ``similarity_samples``, ``similarity_epsilon``, ``floor_weight``,
-    ``multimodal_match``, ``multimodal_weight``, ``pose_prior_weight`` and ``[model]
-    share_generators``, ``gru_hidden``, ``heading`` and ``hip_gru_hidden`` (docs/MODEL.md).
+    ``multimodal_match``, ``multimodal_weight``, ``multimodal_futures``, ``pose_prior_weight``,
+    ``augment_mirror`` and ``[model] share_generators``, ``gru_hidden``, ``heading`` and
+    ``hip_gru_hidden`` (docs/MODEL.md).
 
     The loss weights below are DMMGAN's; DLow and STPOTR keep theirs in their ``[model]``
     config, and use the budget, batch, learning rate, clipping and schedule from here."""
