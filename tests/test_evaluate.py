@@ -253,7 +253,8 @@ def test_json_report(saved_run) -> None:
     # Constant velocity's 10 samples are all the same future: the first always wins.
     assert report["useful_samples"] == [1.0] + [0.0] * 9 and report["metrics"]["effective_samples"] == 1.0
     assert len(report["implausible_per_sample@2s"]) == 10 and set(report["implausible_cut"]) == {"1s", "2s"}
-    assert set(report["off_floor_cut"]) == {"1s", "2s"}
+    # The synthetic truth touches the floor exactly: the cut is the 2 cm floor of the cut.
+    assert report["off_floor_cut"] == {"1s": pytest.approx(0.02), "2s": pytest.approx(0.02)}
     # The samples are one future: each sample's off-floor share is the whole share.
     for horizon in ("1s", "2s"):
         assert report[f"off_floor_per_sample@{horizon}"] == pytest.approx(

@@ -15,6 +15,8 @@ from dmmgan.metrics import (
     effective_samples,
     fde,
     floor_height,
+    FLOOR_TOLERANCE,
+    floor_cut,
     floor_offsets,
     onset_steps,
     frame_distances,
@@ -329,6 +331,14 @@ def test_floor_offsets_see_a_floating_or_sinking_body() -> None:
     offsets = floor_offsets(future, floor_height(observed))
     np.testing.assert_allclose(offsets, [[0.0, 0.4, 0.2]])
     np.testing.assert_allclose(implausible_share(offsets, 0.1), [2 / 3])
+
+
+def test_floor_cut_is_the_truths_percentile_and_never_below_two_centimetres() -> None:
+    # Synthetic feet touch the floor exactly: a cut of 0 m would count any hover.
+    assert floor_cut(np.zeros((20, 3))) == pytest.approx(FLOOR_TOLERANCE) and FLOOR_TOLERANCE == 0.02
+    offsets = np.linspace(0.0, 0.1, 101)  # 0 to 10 cm: its 95th percentile is 9.5 cm
+    assert floor_cut(offsets) == pytest.approx(0.095)
+    assert floor_cut(offsets, 50.0) == pytest.approx(0.05)
 
 
 def test_onset_steps_measure_the_first_predicted_step() -> None:

@@ -352,7 +352,8 @@ def test_floor_prior_in_a_step(synthetic_archive):
     protocol = get_protocol("dmmgan")
     windows = make_windows(synthetic_archive, protocol, "train")
     t_obs = protocol.observed_frames
-    assert 0 <= floor_margin(windows, seed=0) < 0.05  # the synthetic bodies keep their feet down
+    # The synthetic bodies keep their feet on the floor exactly: the margin is the 2 cm minimum.
+    assert floor_margin(windows, seed=0) == pytest.approx(0.02)
     config = RunConfig.from_dict({"train": {"batch_size": 8, "multimodal_pool": 2000, "floor_weight": 8.0}})
     trainer = build_trainer(config, protocol, synthetic_archive, windows)
     batch = make_batch(trainer, windows)

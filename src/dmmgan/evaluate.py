@@ -214,7 +214,7 @@ def evaluate(predict: PredictFn, windows: WindowSet, *, batch_size: int = 64,
     extras: dict[str, Any] = {"off_floor_cut": {}}
     for seconds, frame in floor_frames.items():
         # As for the implausible share: the cut is the truth's 95th percentile at that horizon.
-        cut = float(np.percentile(metrics.floor_offsets(future[:, frame], floor), IMPLAUSIBLE_PERCENTILE))
+        cut = metrics.floor_cut(metrics.floor_offsets(future[:, frame], floor), IMPLAUSIBLE_PERCENTILE)
         offsets = np.concatenate(off_floor[seconds])  # (W, N)
         values[f"off_floor@{seconds:g}s"] = metrics.implausible_share(offsets, cut)
         extras["off_floor_cut"][f"{seconds:g}s"] = cut

@@ -238,6 +238,19 @@ def floor_height(observed: np.ndarray) -> np.ndarray:
     return np.median(observed[..., 2].min(-1), axis=-1)
 
 
+# The off-floor cut is never below 2 cm. On recorded motion the true futures' lowest joint is
+# 3.1 to 4.7 cm from the window's floor at their 95th percentile (Human3.6M, validation and test,
+# 1 s and 2 s), so the floor never binds there; the synthetic generator puts the lower foot on
+# the floor exactly, where a cut of 0 m would count every millimetre of hover.
+FLOOR_TOLERANCE = 0.02
+
+
+def floor_cut(true_offsets: np.ndarray, percentile: float = 95.0) -> float:
+    """The off-floor cut, metres: the ``percentile`` of the true futures' floor offsets
+    (:func:`floor_offsets`, any shape), and at least :data:`FLOOR_TOLERANCE`."""
+    return max(float(np.percentile(true_offsets, percentile)), FLOOR_TOLERANCE)
+
+
 def floor_offsets(joints: np.ndarray, floor: np.ndarray) -> np.ndarray:
     """How far the lowest joint of each pose ``joints (W, ..., J, 3)`` is from its window's
     ``floor (W,)``, in metres, ``(W, ...)``: a body that floats or sinks into the floor is far

@@ -52,7 +52,7 @@ from dmmgan.distributed import (Processes, average_gradients, average_values, ba
                                 broadcast_modules, broadcast_value, gather, mean_count)
 from dmmgan.evaluate import evaluate
 from dmmgan.methods import build_model
-from dmmgan.metrics import floor_height, floor_offsets
+from dmmgan.metrics import floor_cut, floor_height, floor_offsets
 from dmmgan.model import Critic
 from dmmgan.multimodal import MultimodalPool
 from dmmgan.pose_prior import PosePrior
@@ -471,12 +471,13 @@ def critic_choices(trainer: Trainer) -> torch.Tensor:
 
 def floor_margin(windows: WindowSet, *, seed: int, size: int = 20_000) -> float:
     """The 95th percentile of the true futures' lowest-joint distance from the floor, over every
-    future frame of up to ``size`` random windows (:func:`dmmgan.metrics.floor_offsets`)."""
+    future frame of up to ``size`` random windows (:func:`dmmgan.metrics.floor_offsets`), and at
+    least the metric's 2 cm (:func:`dmmgan.metrics.floor_cut`)."""
     chosen = np.sort(np.random.default_rng(seed).permutation(len(windows))[:size])
     motion = windows.gather(chosen)
     t_obs = windows.protocol.observed_frames
     offsets = floor_offsets(motion[:, t_obs:], floor_height(motion[:, :t_obs]))
-    return float(np.percentile(offsets, 95))
+    return floor_cut(offsets)
 
 
 def onset_margin(windows: WindowSet, *, seed: int, size: int = 20_000) -> float:
