@@ -559,3 +559,25 @@ def test_critic_from_the_explorers(synthetic_archive):
     trainer.config.train.critic_from = "explorers"
     values = dmmgan_step(trainer, make_batch(trainer, windows))
     assert np.isfinite(values["critic"]) and np.isfinite(values["penalty"])
+
+
+SHIPPED_CONFIGS = sorted((Path(__file__).parents[1] / "benchmarks" / "configs").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", SHIPPED_CONFIGS, ids=[path.stem for path in SHIPPED_CONFIGS])
+def test_every_shipped_config_loads_and_resolves(path):
+    from dmmgan.skeleton import HUMANEVA_15
+
+    # The protocol each is trained under (benchmarks/h36m_results.sh), read from its name.
+    protocol, skeleton = "dmmgan", H36M_17
+    if "humaneva" in path.stem:
+        protocol, skeleton = "humaneva", HUMANEVA_15
+    elif "dlow-protocol" in path.stem:
+        protocol = "dlow"
+    elif "dlow10" in path.stem:
+        protocol = "dlow-10fps"
+    config = RunConfig.load(path).resolved(get_protocol(protocol), skeleton)
+    # A deterministic method (STPOTR) keeps its one sample; the others take the protocol's N.
+    samples = getattr(config.model, "num_samples", 1)
+    assert config.train.steps > 0 and samples in (1, get_protocol(protocol).num_samples)
+    assert (samples == 1) == (config.train.method == "stpotr")
