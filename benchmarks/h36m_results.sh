@@ -35,6 +35,8 @@ mkdir -p "$runs/results"
 # Session 16 (issue 9): v15a's config at the row's 6,000 steps (v16a, the row; 80 minutes on
 # that day's machine); validation realism and groups; test, once, with groups, pictures' data
 # and the hip module fed the true pose.
+# Session 17 ran these same commands again on a fresh, faster machine (51 minutes; its
+# reports as runs/results/s17-*): a second run of the row's config.
 $dmmgan train --nproc 2 --data "$data" --config $configs/h36m-dmmgan-v16a-2proc.toml --minutes 100 \
     --out "$runs/h36m-dmmgan-v16a-2proc" > "$runs/h36m-dmmgan-v16a-2proc.log" 2>&1
 $python benchmarks/validate_realism.py --data "$data" "$runs/h36m-dmmgan-v16a-2proc/best.pt" > "$runs/results/s16-val.json"
