@@ -32,6 +32,18 @@ train_both() {  # protocol config out: one run, two gloo processes of one thread
 }
 
 mkdir -p "$runs/results"
+# Session 17 (issue 9): the row's config with 32 multimodal futures (v18a, the row; 55 minutes);
+# validation realism and groups; test, once, with groups and the hip module fed the true pose.
+$dmmgan train --nproc 2 --data "$data" --config $configs/h36m-dmmgan-v18a-2proc.toml \
+    --out "$runs/h36m-dmmgan-v18a-2proc" > "$runs/h36m-dmmgan-v18a-2proc.log" 2>&1
+$python benchmarks/validate_realism.py --data "$data" "$runs/h36m-dmmgan-v18a-2proc/best.pt" > "$runs/results/s17-v18a-val.json"
+for split in val test; do
+    $python benchmarks/sample_groups.py --data "$data" --explorers 4 --split $split \
+        "$runs/h36m-dmmgan-v18a-2proc/best.pt" > "$runs/results/s17-v18a-groups-$split.json"
+done
+$dmmgan evaluate --checkpoint "$runs/h36m-dmmgan-v18a-2proc/best.pt" --data "$data" --json "$runs/results/s17-h36m-dmmgan-v18a-2proc.json"
+$python benchmarks/hip_given_pose.py --data "$data" --split test "$runs/h36m-dmmgan-v18a-2proc/best.pt" \
+    > "$runs/results/s17-v18a-hip-test.json"
 # Session 16 (issue 9): v15a's config at the row's 6,000 steps (v16a, the row; 80 minutes on
 # that day's machine); validation realism and groups; test, once, with groups, pictures' data
 # and the hip module fed the true pose.
