@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The headline DMMGAN row of docs/RESULTS.md (CONFIG, by default
-# benchmarks/configs/h36m-dmmgan-v16a-2proc.toml and its own step budget) trained on one GPU,
+# benchmarks/configs/h36m-dmmgan-v18a-2proc.toml and its own step budget) trained on one GPU,
 # then evaluated on the test split; prints the step time, windows a second and the test
 # figures as JSON (benchmarks/train_speed.py).
 # NOT YET RUN ON A GPU: written and checked on a CPU-only machine (its CPU twin,
@@ -13,7 +13,7 @@ data=${1:?usage: $0 path/to/h36m_17j_50hz.npz [runs-folder]}
 runs=${2:-runs}
 device=${DEVICE:-cuda}
 precision=${PRECISION:-fp32}
-config=${CONFIG:-benchmarks/configs/h36m-dmmgan-v16a-2proc.toml}
+config=${CONFIG:-benchmarks/configs/h36m-dmmgan-v18a-2proc.toml}
 python=${PYTHON:-.venv/bin/python}
 out="$runs/gpu-$(basename "$config" .toml)-$device-$precision"
 mkdir -p "$runs"

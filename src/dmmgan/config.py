@@ -48,7 +48,7 @@ class ConfigError(ValueError):
 class TrainConfig:
     """The training loop's knobs. Defaults are those of session 5's DMMGAN, except for the
     budget (steps, minutes) and threads, which ``benchmarks/configs/*.toml`` set per run; the
-    session-16 row (``h36m-dmmgan-v16a-2proc.toml``) also sets ``critic_samples``,
+    session-17 row (``h36m-dmmgan-v18a-2proc.toml``) also sets ``critic_samples``,
     ``penalty_samples``, ``similarity_samples``, ``similarity_epsilon``, ``floor_weight``,
     ``multimodal_match``, ``multimodal_weight``, ``multimodal_futures``, ``pose_prior_weight``,
     ``augment_mirror`` and ``[model] share_generators``, ``gru_hidden``, ``heading`` and
