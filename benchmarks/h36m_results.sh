@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces docs/RESULTS.md: trains its rows two at a time (one thread each, as measured) or
 # one at a time on both cores (`--nproc 2`), then evaluates every row once on the test split.
-# The rows of sessions 15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 3 and 4 come first, in that order; the rows of sessions 1 and 2
+# The rows of sessions 17, 16, 15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 3 and 4 come first, in that order; the rows of sessions 1 and 2
 # were measured with the code of commit abd005c, whose defaults differ (check it out to
 # reproduce them exactly).
 #   benchmarks/h36m_results.sh path/to/h36m_17j_50hz.npz [runs-folder]
@@ -31,34 +31,27 @@ train_both() {  # protocol config out: one run, two gloo processes of one thread
     $dmmgan train --nproc 2 --data "$data" "${resume[@]}" --out "$runs/$3" > "$runs/$3.log" 2>&1
 }
 
+row_reports() {  # session out: validation realism and groups; test, once, with groups and
+    # the hip module fed the true pose (docs/RESULTS.md)
+    local best="$runs/$2/best.pt"
+    $python benchmarks/validate_realism.py --data "$data" "$best" > "$runs/results/$1-$2-val.json"
+    for split in val test; do
+        $python benchmarks/sample_groups.py --data "$data" --explorers 4 --split $split "$best" \
+            > "$runs/results/$1-$2-groups-$split.json"
+    done
+    $dmmgan evaluate --checkpoint "$best" --data "$data" --json "$runs/results/$1-$2.json"
+    $python benchmarks/hip_given_pose.py --data "$data" --split test "$best" > "$runs/results/$1-$2-hip-given-pose-test.json"
+}
+
 mkdir -p "$runs/results"
-# Session 17 (issue 9): the row's config with 32 multimodal futures (v18a, the row; 55 minutes);
-# validation realism and groups; test, once, with groups and the hip module fed the true pose.
-$dmmgan train --nproc 2 --data "$data" --config $configs/h36m-dmmgan-v18a-2proc.toml \
-    --out "$runs/h36m-dmmgan-v18a-2proc" > "$runs/h36m-dmmgan-v18a-2proc.log" 2>&1
-$python benchmarks/validate_realism.py --data "$data" "$runs/h36m-dmmgan-v18a-2proc/best.pt" > "$runs/results/s17-v18a-val.json"
-for split in val test; do
-    $python benchmarks/sample_groups.py --data "$data" --explorers 4 --split $split \
-        "$runs/h36m-dmmgan-v18a-2proc/best.pt" > "$runs/results/s17-v18a-groups-$split.json"
-done
-$dmmgan evaluate --checkpoint "$runs/h36m-dmmgan-v18a-2proc/best.pt" --data "$data" --json "$runs/results/s17-h36m-dmmgan-v18a-2proc.json"
-$python benchmarks/hip_given_pose.py --data "$data" --split test "$runs/h36m-dmmgan-v18a-2proc/best.pt" \
-    > "$runs/results/s17-v18a-hip-test.json"
-# Session 16 (issue 9): v15a's config at the row's 6,000 steps (v16a, the row; 80 minutes on
-# that day's machine); validation realism and groups; test, once, with groups, pictures' data
-# and the hip module fed the true pose.
-# Session 17 ran these same commands again on a fresh, faster machine (51 minutes; its
-# reports as runs/results/s17-*): a second run of the row's config.
-$dmmgan train --nproc 2 --data "$data" --config $configs/h36m-dmmgan-v16a-2proc.toml --minutes 100 \
-    --out "$runs/h36m-dmmgan-v16a-2proc" > "$runs/h36m-dmmgan-v16a-2proc.log" 2>&1
-$python benchmarks/validate_realism.py --data "$data" "$runs/h36m-dmmgan-v16a-2proc/best.pt" > "$runs/results/s16-val.json"
-for split in val test; do
-    $python benchmarks/sample_groups.py --data "$data" --explorers 4 --split $split \
-        "$runs/h36m-dmmgan-v16a-2proc/best.pt" > "$runs/results/s16-groups-$split.json"
-done
-$dmmgan evaluate --checkpoint "$runs/h36m-dmmgan-v16a-2proc/best.pt" --data "$data" --json "$runs/results/s16-h36m-dmmgan-v16a-2proc.json"
-$python benchmarks/hip_given_pose.py --data "$data" --split test "$runs/h36m-dmmgan-v16a-2proc/best.pt" \
-    > "$runs/results/s16-hip-given-pose-test.json"
+# Session 17 (issue 9): the row's config with 32 multimodal futures (v18a, the row; 55 minutes).
+train_both dmmgan h36m-dmmgan-v18a-2proc h36m-dmmgan-v18a-2proc
+row_reports s17 h36m-dmmgan-v18a-2proc
+# Session 16 (issue 9): v15a's config at the row's 6,000 steps (v16a, the row of session 16; 80
+# minutes on that day's machine). Session 17 ran it again on a fresh, faster machine (51
+# minutes, its reports as s17-*): a second run of the same config.
+train_both dmmgan h36m-dmmgan-v16a-2proc h36m-dmmgan-v16a-2proc
+row_reports s16 h36m-dmmgan-v16a-2proc
 # Session 15 (issue 9): the row with mirror augmentation (v14b; its 6,000 steps took 91 minutes
 # on that day's machine: 85, then --resume --minutes 100 for the rest) and with 16 multimodal
 # futures in 3,000 steps (v15a); validation realism and groups of both; the row's trajectory
