@@ -213,7 +213,8 @@ def evaluate(predict: PredictFn, windows: WindowSet, *, batch_size: int = 64,
     values = {name: np.concatenate(chunks) for name, chunks in per_window.items()}
     extras: dict[str, Any] = {"off_floor_cut": {}}
     for seconds, frame in floor_frames.items():
-        # As for the implausible share: the cut is the truth's 95th percentile at that horizon.
+        # As for the implausible share: the cut is the truth's 95th percentile at that horizon
+        # (and at least 2 cm, metrics.floor_cut).
         cut = metrics.floor_cut(metrics.floor_offsets(future[:, frame], floor), IMPLAUSIBLE_PERCENTILE)
         offsets = np.concatenate(off_floor[seconds])  # (W, N)
         values[f"off_floor@{seconds:g}s"] = metrics.implausible_share(offsets, cut)
