@@ -17,7 +17,7 @@ from dmmgan.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from dmmgan.config import ConfigError, RunConfig
 from dmmgan.predict import Predictor
 from dmmgan.protocols import get_protocol
-from dmmgan.skeleton import H36M_17
+from dmmgan.skeleton import H36M_17, HUMANEVA_15
 from dmmgan.train import train
 
 def _train_cli(out: Path, config: Path | None, steps: int, *extra: str) -> subprocess.Popen:
@@ -566,8 +566,6 @@ SHIPPED_CONFIGS = sorted((Path(__file__).parents[1] / "benchmarks" / "configs").
 
 @pytest.mark.parametrize("path", SHIPPED_CONFIGS, ids=[path.stem for path in SHIPPED_CONFIGS])
 def test_every_shipped_config_loads_and_resolves(path):
-    from dmmgan.skeleton import HUMANEVA_15
-
     # The protocol each is trained under (benchmarks/h36m_results.sh), read from its name.
     protocol, skeleton = "dmmgan", H36M_17
     if "humaneva" in path.stem:
@@ -576,8 +574,9 @@ def test_every_shipped_config_loads_and_resolves(path):
         protocol = "dlow"
     elif "dlow10" in path.stem:
         protocol = "dlow-10fps"
-    config = RunConfig.load(path).resolved(get_protocol(protocol), skeleton)
+    protocol = get_protocol(protocol)
+    config = RunConfig.load(path).resolved(protocol, skeleton)
     # A deterministic method (STPOTR) keeps its one sample; the others take the protocol's N.
     samples = getattr(config.model, "num_samples", 1)
-    assert config.train.steps > 0 and samples in (1, get_protocol(protocol).num_samples)
+    assert config.train.steps > 0 and samples in (1, protocol.num_samples)
     assert (samples == 1) == (config.train.method == "stpotr")
