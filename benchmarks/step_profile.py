@@ -4,7 +4,10 @@
         [--batch-size B] [--config benchmarks/configs/NAME.toml ...]
 
 Prints JSON: the median seconds of the whole step and of each part (forward and backward),
-for each ``--config`` (by default the default config and the paper's,
+with glibc's default allocator settings, and then the whole step again once freed memory is
+kept for reuse as ``dmmgan train`` keeps it (``step_kept_memory``,
+:func:`dmmgan.allocator.keep_freed_memory`, which cannot be undone within a process), for each
+``--config`` (by default the default config and the paper's,
 ``benchmarks/configs/h36m-dmmgan-paper.toml``), at its batch size or ``--batch-size`` (one
 process's share of a ``--nproc K`` run is ``batch_size / K``).
 """
@@ -20,6 +23,7 @@ from pathlib import Path
 import torch
 
 from dmmgan import losses
+from dmmgan.allocator import keep_freed_memory
 from dmmgan.config import RunConfig
 from dmmgan.data import load_archive
 from dmmgan.protocols import get_protocol
@@ -66,6 +70,14 @@ def profile(config: RunConfig, archive, windows, repeats: int) -> dict[str, floa
     return {name: median_seconds(run, repeats) for name, run in parts.items()}
 
 
+def profile_kept_memory(config: RunConfig, archive, windows, repeats: int) -> float:
+    """The median whole step once :func:`keep_freed_memory` has run."""
+    trainer = build_trainer(config, windows.protocol, archive, windows)
+    for _ in range(2):  # warm-up
+        dmmgan_step(trainer, make_batch(trainer, windows))
+    return median_seconds(lambda: dmmgan_step(trainer, make_batch(trainer, windows)), repeats)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", default="synthetic")
@@ -87,6 +99,10 @@ def main() -> None:
             config.train.batch_size = args.batch_size
         result[name] = profile(config.resolved(windows.protocol, archive.skeleton), archive,
                                windows, args.repeats)
+    if keep_freed_memory():
+        for name, config in configs:
+            result[name]["step_kept_memory"] = profile_kept_memory(
+                config.resolved(windows.protocol, archive.skeleton), archive, windows, args.repeats)
     print(json.dumps(result, indent=2))
 
 

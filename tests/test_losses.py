@@ -238,6 +238,21 @@ def test_metric_distance_is_the_summed_frame_norm() -> None:
     torch.testing.assert_close(metric_distance(pred, target[:, None]), torch.tensor([[0.0, 15.0]]))
 
 
+def test_pairwise_metric_distance_equals_the_broadcast_metric_distance() -> None:
+    from dmmgan.losses import metric_distance, pairwise_metric_distance
+
+    generator = torch.Generator().manual_seed(0)
+    pred = torch.randn(3, 10, 20, 48, generator=generator)  # (B, N, T, D)
+    target = torch.randn(3, 32, 20, 48, generator=generator)  # (B, K, T, D)
+    pairwise = pairwise_metric_distance(pred, target)
+    assert pairwise.shape == (3, 32, 10)
+    torch.testing.assert_close(pairwise, metric_distance(pred[:, None], target[:, :, None]))
+    # Hand-made: a target 5 m from sample 1 in each of its 2 frames, on sample 0.
+    pred, target = torch.zeros(1, 2, 2, 2), torch.zeros(1, 1, 2, 2)
+    pred[0, 1] = torch.tensor([3.0, 4.0])
+    assert pairwise_metric_distance(pred, target).tolist() == [[[0.0, 10.0]]]
+
+
 def test_weighted_mse_weighs_features() -> None:
     from dmmgan.losses import weighted_mse
 

@@ -387,6 +387,19 @@ def test_pose_prior_costs_nothing_for_real_poses_and_pulls_broken_ones(synthetic
         assert prior.loss(broken - 0.5 * broken.grad / broken.grad.norm() * len(broken) ** 0.5 * 0.1) < loss
 
 
+def test_nearest_rows_finds_the_same_rows_as_cdist() -> None:
+    from dmmgan.pose_prior import nearest_rows
+
+    generator = torch.Generator().manual_seed(0)
+    bank = 0.3 * torch.randn(1000, 48, generator=generator) + 1.0  # off the origin, as poses are
+    queries = 0.3 * torch.randn(300, 48, generator=generator) + 1.0
+    centre = bank.mean(0)
+    columns, squares = (bank - centre).t().contiguous(), (bank - centre).pow(2).sum(1)
+    found = nearest_rows(queries - centre, columns, squares, chunk=64)
+    assert found.tolist() == torch.cdist(queries, bank).argmin(dim=1).tolist()
+    assert nearest_rows(queries[:0], columns, squares).shape == (0,)
+
+
 def test_a_new_run_refuses_a_folder_with_an_earlier_run(tmp_path, tiny_config_path, synthetic_archive):
     out = tmp_path / "run"
     out.mkdir()

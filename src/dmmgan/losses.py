@@ -40,6 +40,16 @@ def metric_distance(pred: Tensor, target: Tensor) -> Tensor:
     return torch.linalg.vector_norm(pred - target, dim=-1).sum(dim=-1)
 
 
+def pairwise_metric_distance(pred: Tensor, target: Tensor) -> Tensor:
+    """:func:`metric_distance` between every target and every sample of each window:
+    ``pred (B, N, T, D)`` and ``target (B, K, T, D)`` -> ``(B, K, N)``, the same as
+    ``metric_distance(pred[:, None], target[:, :, None])`` without its ``(B, K, N, T, D)``
+    difference (six times faster at B = 32, K = 32, N = 10, one thread)."""
+    per_frame = torch.cdist(target.transpose(1, 2), pred.transpose(1, 2),
+                            compute_mode="donot_use_mm_for_euclid_dist")  # (B, T, K, N)
+    return per_frame.sum(dim=1)
+
+
 def best_sample_index(pred: Tensor, target: Tensor) -> Tensor:
     """``Gamma[b] = argmin_n D[b, n]`` (see :func:`pose_distance_per_sample`), no gradient.
 

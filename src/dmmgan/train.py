@@ -44,6 +44,7 @@ import torch.nn.functional as F
 from tqdm.auto import tqdm
 
 from dmmgan import losses
+from dmmgan.allocator import keep_freed_memory
 from dmmgan.checkpoint import CheckpointError, load_checkpoint, load_state, save_checkpoint
 from dmmgan.config import RunConfig
 from dmmgan.data import MotionArchive
@@ -407,8 +408,8 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
             futures, valid = trainer.pool.neighbours(
                 last_pose, batch["window"], scores=_uniform(trainer, len(trainer.pool.last_pose)))
             with torch.no_grad():
-                distance = losses.metric_distance(
-                    metres[:, None], (futures * stats["pose_std"] + stats["pose_mean"])[:, :, None])
+                distance = losses.pairwise_metric_distance(
+                    metres, futures * stats["pose_std"] + stats["pose_mean"])  # (B, K, N)
                 match = multimodal_matches(trainer, distance, valid, best)  # (B, K * pulls)
             if cfg.explorer_pull_weight > 0:
                 # Every explorer of a window with a pseudo future, pulled to its nearest one.
@@ -697,6 +698,7 @@ def _train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoc
     cfg.__post_init__()
     if cfg.num_threads:
         torch.set_num_threads(cfg.num_threads)
+    keep_freed_memory()
     log_path = out / "metrics.jsonl"
     if main:
         (out / "config.toml").write_text(trainer.config.to_toml())
