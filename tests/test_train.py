@@ -593,3 +593,13 @@ def test_every_shipped_config_loads_and_resolves(path):
     samples = getattr(config.model, "num_samples", 1)
     assert config.train.steps > 0 and samples in (1, protocol.num_samples)
     assert (samples == 1) == (config.train.method == "stpotr")
+
+
+def test_freed_memory_is_kept_where_the_c_library_is_glibc() -> None:
+    import platform
+
+    from dmmgan.allocator import keep_freed_memory
+
+    if platform.libc_ver()[0] != "glibc":
+        pytest.skip("mallopt's thresholds are glibc's; elsewhere keep_freed_memory does nothing")
+    assert keep_freed_memory() is True

@@ -453,13 +453,17 @@ class GeneratorBank(nn.Module):
         project = None if projection is None else projection.step(lengths.flatten(0, 1))
         previous = last_pose  # (N, M, P)
         outputs = []
+        hidden = h.shape[-1]
         for t in range(steps):
-            input_r, input_z, input_n = torch.baddbmm(prior_gates, previous, pose_weight).chunk(3, -1)
-            hidden_r, hidden_z, hidden_n = torch.baddbmm(bias_hh, h, weight_hh).chunk(3, -1)
-            reset = torch.sigmoid(input_r + hidden_r)
-            update = torch.sigmoid(input_z + hidden_z)
-            candidate = torch.tanh(input_n + reset * hidden_n)
-            h = candidate + update * (h - candidate)  # torch's GRU: (1 - z) n + z h
+            # torch's GRU cell in six operations after the two products: the reset and update
+            # gates share one sum and one sigmoid, and (1 - z) n + z h is one lerp.
+            input_gates = torch.baddbmm(prior_gates, previous, pose_weight)  # (N, M, 3H)
+            hidden_gates = torch.baddbmm(bias_hh, h, weight_hh)  # (N, M, 3H)
+            reset, update = torch.sigmoid(input_gates[..., :2 * hidden]
+                                          + hidden_gates[..., :2 * hidden]).chunk(2, -1)
+            candidate = torch.tanh(torch.addcmul(input_gates[..., 2 * hidden:], reset,
+                                                 hidden_gates[..., 2 * hidden:]))
+            h = torch.lerp(candidate, h, update)
             previous = previous + torch.baddbmm(head_bias, h, head_weight)
             if project is not None:
                 previous = project(previous.flatten(0, 1)).view(groups, rows, -1)
