@@ -331,3 +331,18 @@ def test_the_eval_encoder_equals_torchs_transformer_layers(masked: bool, heads: 
             assert not fused_inference("cpu")  # torch's fused layer has no autocast
     assert not fused_inference("cpu")  # autograd on: the operations are recorded one by one
     assert (encoder(x, mask=mask) - encoder.train()(x, mask=mask)).abs().max() > 1e-3  # dropout
+
+
+def test_the_generator_bank_rolls_out_under_bf16_autocast_close_to_fp32() -> None:
+    from dmmgan.model import GeneratorBank
+
+    torch.manual_seed(0)
+    bank = GeneratorBank(count=3, pose_dim=6, prior_dim=4, hidden=8)
+    prior, last = torch.randn(3, 2, 4), torch.randn(3, 2, 6)
+    exact = bank(prior, last, 5)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        rounded = bank(prior, last, 5)
+    assert rounded.shape == exact.shape == (3, 2, 5, 6)
+    torch.testing.assert_close(rounded.float(), exact, atol=0.1, rtol=0.05)
+    rounded.float().sum().backward()
+    assert bank.weight_hh.grad is not None and torch.isfinite(bank.weight_hh.grad).all()
