@@ -393,11 +393,9 @@ def test_nearest_rows_finds_the_same_rows_as_cdist() -> None:
     generator = torch.Generator().manual_seed(0)
     bank = 0.3 * torch.randn(1000, 48, generator=generator) + 1.0  # off the origin, as poses are
     queries = 0.3 * torch.randn(300, 48, generator=generator) + 1.0
-    centre = bank.mean(0)
-    columns, squares = (bank - centre).t().contiguous(), (bank - centre).pow(2).sum(1)
-    found = nearest_rows(queries - centre, columns, squares, chunk=64)
+    found = nearest_rows(queries, bank, chunk=64)
     assert found.tolist() == torch.cdist(queries, bank).argmin(dim=1).tolist()
-    assert nearest_rows(queries[:0], columns, squares).shape == (0,)
+    assert nearest_rows(queries[:0], bank).shape == (0,)
 
 
 def test_a_new_run_refuses_a_folder_with_an_earlier_run(tmp_path, tiny_config_path, synthetic_archive):

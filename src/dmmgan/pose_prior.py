@@ -16,7 +16,7 @@ than the evaluation's reference, and from the training split only.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -51,17 +51,6 @@ class PosePrior:
     margin: float
     left_hip: int
     right_hip: int
-    # The bank centred on its mean and transposed (P, R), and its rows' squared norms (R,),
-    # for :func:`nearest_rows`.
-    _centre: Tensor = field(init=False, repr=False)
-    _columns: Tensor = field(init=False, repr=False)
-    _squares: Tensor = field(init=False, repr=False)
-
-    def __post_init__(self) -> None:
-        self._centre = self.bank.mean(0)
-        centred = self.bank - self._centre
-        self._columns = centred.t().contiguous()
-        self._squares = centred.pow(2).sum(1)
 
     @classmethod
     def build(cls, windows: WindowSet, *, size: int) -> "PosePrior":
@@ -85,18 +74,21 @@ class PosePrior:
         canonical = canonical_pose_tensor(pose.unflatten(-1, (-1, 3)), left_hip=self.left_hip,
                                           right_hip=self.right_hip).reshape(-1, pose.shape[-1])
         with torch.no_grad():
-            nearest = nearest_rows(canonical - self._centre, self._columns, self._squares)  # (M,)
+            nearest = nearest_rows(canonical, self.bank)  # (M,)
         distance = torch.linalg.vector_norm(canonical - self.bank[nearest], dim=-1)
         return torch.relu(distance - self.margin).pow(2).mean()
 
 
-def nearest_rows(queries: Tensor, columns: Tensor, squares: Tensor, *, chunk: int = 64) -> Tensor:
-    """The index ``(M,)`` of the nearest reference row to each of ``queries (M, P)``, given the
-    references as ``columns (P, R)`` and their squared norms ``squares (R,)``: the argmin of
-    ``|r|^2 - 2 q.r``, ``chunk`` queries at a time so that each ``(chunk, R)`` block stays in
-    cache (2.4 times faster than ``torch.cdist(...).argmin`` for 1,280 poses against 10,000, one
-    thread). Centre both on the references' mean first to keep float32 rounding small."""
+def nearest_rows(queries: Tensor, reference: Tensor, *, chunk: int = 64) -> Tensor:
+    """The index ``(M,)`` of the nearest row of ``reference (R, P)`` to each of ``queries (M,
+    P)``: the argmin of ``|r|^2 - 2 q.r``, both centred on the reference's mean (which keeps the
+    float32 rounding small), ``chunk`` queries at a time so that each ``(chunk, R)`` block of
+    scores stays in cache. The same rows as ``torch.cdist(queries, reference).argmin(1)``, 2.4
+    times faster for 1,280 poses against 10,000 (one thread)."""
+    centre = reference.mean(0)
+    centred = reference - centre
+    columns, squares = centred.t().contiguous(), centred.pow(2).sum(1)  # (P, R), (R,)
     if len(queries) == 0:
         return torch.zeros(0, dtype=torch.long, device=queries.device)
     return torch.cat([torch.addmm(squares, part, columns, alpha=-2.0).argmin(dim=1)
-                      for part in queries.split(chunk)])
+                      for part in (queries - centre).split(chunk)])
