@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/finetune_ab.py --data path/to/h36m.npz runs/NAME/last.pt \\
         --steps 800 --out runs/ab-NAME.pt [--set onset_weight=64 ...] [--learning-rate 1e-4]
+        [--draw-seed S]
 
 Loads the model, critic and optimizer states of ``last.pt`` (any process count) into a trainer
 of its own config with the ``[train]`` overrides of ``--set KEY=VALUE``, takes ``--steps`` steps
@@ -42,6 +43,9 @@ def main() -> None:
                         help="a [train] setting, as TOML (repeatable)")
     parser.add_argument("--learning-rate", type=float,
                         help="the generator's constant rate (default: 0.1 x the config's)")
+    parser.add_argument("--draw-seed", type=int,
+                        help="reseed the batches' and the steps' random draws (default: the "
+                             "config's seed; the normaliser and the pools keep it)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     keep_freed_memory()
@@ -68,6 +72,9 @@ def main() -> None:
     load_state(trainer.critic, content["critic"], what="critic", path=args.checkpoint)
     for name, optimizer in trainer.optimizers.items():
         optimizer.load_state_dict(content["optimizers"][name])
+    if args.draw_seed is not None:
+        trainer.sampler.manual_seed(args.draw_seed)
+        torch.manual_seed(args.draw_seed)
     trainer.model.train()
     trainer.critic.train()
     start = time.monotonic()
@@ -79,7 +86,7 @@ def main() -> None:
     trainer.model.eval()
     save_checkpoint(args.out, trainer.payload(with_training_state=False))
     print(json.dumps({"from": args.checkpoint, "out": str(args.out), "steps": args.steps,
-                      "learning_rate": rate, "overrides": overrides,
+                      "learning_rate": rate, "overrides": overrides, "draw_seed": args.draw_seed,
                       "seconds_a_step": round(seconds, 3)}))
 
 
