@@ -24,12 +24,12 @@ from pathlib import Path
 
 import torch
 
+from dmmgan.allocator import keep_freed_memory
 from dmmgan.checkpoint import load_checkpoint, load_state, save_checkpoint
 from dmmgan.config import RunConfig
 from dmmgan.data import load_archive
 from dmmgan.protocols import Protocol
 from dmmgan.train import build_trainer, dmmgan_step, make_batch
-from dmmgan.allocator import keep_freed_memory
 from dmmgan.windows import make_windows
 
 
