@@ -42,9 +42,8 @@ def onset_report(predictor: Predictor, windows, margin: float) -> dict:
     samples = losses.onset_accelerations(pose_rows(pred[:, :, 0]), last[:, None],
                                          previous[:, None]).numpy()  # (W, N)
     truth = losses.onset_accelerations(pose_rows(motion[:, t_obs]), last, previous).numpy()  # (W,)
-    distance = np.linalg.norm(pose_rows(pred).numpy() - pose_rows(motion[:, None, t_obs:]).numpy(),
-                              axis=-1).sum(-1)  # (W, N)
-    selected = samples[np.arange(len(samples)), distance.argmin(1)]
+    distance = losses.metric_distance(pose_rows(pred), pose_rows(motion[:, None, t_obs:]))  # (W, N)
+    selected = samples[np.arange(len(samples)), distance.argmin(1).numpy()]
     return {
         "windows": len(windows), "margin_m": round(margin, 4),
         "truth_above_margin": round(float((truth > margin).mean()), 4),
