@@ -83,3 +83,17 @@ def test_bf16_autocast_trains_and_evaluates_close_to_fp32(tmp_path, tiny_config_
     for name in ("ade", "fde", "ade_hip", "fde_hip", "apd"):
         assert rounded[name] == pytest.approx(exact[name], rel=0.05), name
     assert rounded["ade"] != exact["ade"]  # bfloat16 did run
+
+
+def test_a_facing_model_predicts_under_bf16_autocast(tiny_facing_checkpoint, synthetic_archive):
+    """The facing frame's turn back is a product too: under autocast it rounds to bfloat16,
+    and the futures still come back as float32 NumPy arrays near fp32's."""
+    windows = make_windows(synthetic_archive, get_protocol("dmmgan"), "test")
+    observed = windows.gather(np.arange(8))[:, :windows.protocol.observed_frames]
+    predictor = Predictor.from_checkpoint(tiny_facing_checkpoint)
+    exact = predictor.predict_numpy(observed)
+    with autocast(torch.device("cpu"), "bf16"):
+        rounded = predictor.predict_numpy(observed)
+    assert rounded.dtype == exact.dtype == np.float64 and np.isfinite(rounded).all()
+    offset = np.linalg.norm(rounded - exact, axis=-1)  # (B, N, T, J) metres
+    assert 0 < offset.mean() < 0.1  # rounded (bfloat16 did run), and far under a body's size

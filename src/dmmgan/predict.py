@@ -201,10 +201,10 @@ class Predictor:
         history = torch.as_tensor(observed.astype(np.float32), device=self.device)
         history, turn = self.to_model_frame(history)
         pose, hip = self.model(*self.encode(history))
-        local = self.decode(pose, hip, history[:, -1, 0]).float()  # about the origin
+        local = self.decode(pose, hip, history[:, -1, 0])  # about the origin
         if turn is not None:
             local = turned(local, turn, back=True)
-        return local.cpu().numpy()
+        return local.float().cpu().numpy()  # float32 also under bfloat16 autocast
 
     def __call__(self, history: np.ndarray | torch.Tensor, num_samples: int | None = None,
                  *, fps: float | None = None, num_threads: int | None = None) -> Prediction:
