@@ -304,7 +304,7 @@ class BodyProjection(nn.Module):
 
     def bones(self, pose: Tensor) -> Tensor:
         """Normalised ``pose (..., P)`` -> bone vectors in metres ``(..., J-1, 3)``."""
-        return ((pose * self.std + self.mean) @ self.to_bones).unflatten(-1, (-1, 3))
+        return self.bone_rows(pose).unflatten(-1, (-1, 3))
 
     def lengths(self, pose: Tensor) -> Tensor:
         """Normalised observed ``pose (B, T_obs, P)`` -> mean bone lengths ``(B, J-1)``, metres."""
@@ -312,27 +312,55 @@ class BodyProjection(nn.Module):
 
     def forward(self, pose: Tensor, lengths: Tensor) -> Tensor:
         """Normalised ``pose (M, P)``, ``lengths (M, J-1)`` -> normalised ``(M, P)``."""
-        return self.step(lengths)(pose)
+        return self.pose_rows(self.rescale(lengths)(self.bone_rows(pose)))
 
-    def step(self, lengths: Tensor) -> Callable[[Tensor], Tensor]:
-        """The projection onto ``lengths (M, J-1)`` as a function of one normalised ``pose
-        (M, P) -> (M, P)``, for the steps of a roll-out: it holds the buffers itself, where a
-        module call and its attribute look-ups cost about 5 us a step (measured)."""
-        mean, std, to_bones, per_bone = self.mean, self.std, self.to_bones, self.per_bone
-        per_coordinate, to_joints = self.per_coordinate, self.to_joints
-        offset, inverse_std = self.offset, self.inverse_std
+    # A roll-out carries each pose as its bones in metres, flat rows ``(..., P)`` (bone ``c``
+    # at ``3c .. 3c+2``): the normalisation and the two chain products then fold into the
+    # step's input and head weights (in_bone_rows), each step's projection is only
+    # the rescaling of its bones, and the poses are rebuilt once after the last step.
 
-        def project(pose: Tensor) -> Tensor:
-            # The products see metres, not z-scores, and the normalisation stays element-wise:
-            # under bfloat16 autocast the products round to 3 digits, and folding the
-            # statistics into their matrices doubled the error of the bodies (measured).
-            bones = torch.addcmul(mean, pose, std) @ to_bones  # (M, P), metres
-            # Flat rows throughout, no (M, J-1, 3) views: fewer operations a roll-out step.
-            scale = lengths * ((bones * bones) @ per_bone).clamp_min(1e-12).rsqrt()  # (M, J-1)
-            joints = (bones * (scale @ per_coordinate)) @ to_joints  # (M, P), metres
-            return torch.addcmul(offset, joints, inverse_std)
+    def bone_rows(self, pose: Tensor) -> Tensor:
+        """Normalised poses ``(..., P)`` -> their bones in metres, flat rows ``(..., P)``."""
+        return torch.addcmul(self.mean, pose, self.std) @ self.to_bones
 
-        return project
+    def pose_rows(self, bones: Tensor) -> Tensor:
+        """Bones in metres, flat rows ``(..., P)`` -> the normalised poses ``(..., P)``."""
+        return torch.addcmul(self.offset, bones @ self.to_joints, self.inverse_std)
+
+    def in_bone_rows(self, input_weight: Tensor, input_bias: Tensor, head_weight: Tensor,
+                     head_bias: Tensor, start: Tensor, teacher: Tensor | None, lengths: Tensor
+                     ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor | None,
+                                Callable[[Tensor], Tensor]]:
+        """A roll-out's terms on normalised poses -> the same terms on bone rows, and the step's
+        projection (:meth:`rescale` onto ``lengths (..., J-1)``).
+
+        The step reads the previous pose through ``input_weight (..., P, G)`` (a right-hand
+        factor) plus ``input_bias (..., M, G)``, and adds ``h @ head_weight + head_bias`` to it
+        (``(..., H, P)``, ``(..., 1, P)``); ``start (..., M, P)`` is the first step's pose,
+        ``teacher (..., M, T, P)`` the poses teacher forcing feeds (or ``None``). With ``pose =
+        (bones @ to_joints) * inverse_std + offset``, ``pose @ W = bones @ (to_joints @
+        diag(inverse_std) @ W) + offset @ W``, and a pose change ``d`` is the bone change ``(d *
+        std) @ to_bones``.
+        """
+        bone_input = self.to_joints @ (self.inverse_std[:, None] * input_weight)
+        return (bone_input, input_bias + (self.offset @ input_weight).unsqueeze(-2),
+                (head_weight * self.std) @ self.to_bones, (head_bias * self.std) @ self.to_bones,
+                self.bone_rows(start), None if teacher is None else self.bone_rows(teacher),
+                self.rescale(lengths))
+
+    def rescale(self, lengths: Tensor) -> Callable[[Tensor], Tensor]:
+        """The projection onto ``lengths (..., J-1)`` as a function of bone rows ``(..., P) ->
+        (..., P)``, for the steps of a roll-out: each bone keeps its direction and takes its
+        length. It holds the buffers itself, where a module call and its attribute look-ups
+        cost about 5 us a step (measured)."""
+        per_bone, per_coordinate = self.per_bone, self.per_coordinate
+
+        def rescale(bones: Tensor) -> Tensor:
+            # Flat rows throughout, no (..., J-1, 3) views: fewer operations a roll-out step.
+            scale = lengths * ((bones * bones) @ per_bone).clamp_min(1e-12).rsqrt()  # (..., J-1)
+            return bones * (scale @ per_coordinate)
+
+        return rescale
 
 
 class PoseGenerator(nn.Module):
@@ -372,14 +400,19 @@ class PoseGenerator(nn.Module):
         # products and gates is a dozen from Python). The prior's share of the input gates
         # does not change from step to step: it is computed once and passed as the input bias.
         pose_weight, prior_weight = cell.weight_ih.split([pose_dim, cell.input_size - pose_dim], dim=1)
-        pose_weight = pose_weight.contiguous()  # (3H, P)
         prior_gates = torch.addmm(cell.bias_ih, prior, prior_weight.t())  # (M, 3H), every step
-        head_weight = self.head.weight.t().contiguous()  # (H, P)
-        # Everything the steps read is a local: a module attribute costs about 0.5 us a look-up.
-        weight_hh, bias_hh, head_bias = cell.weight_hh, cell.bias_hh, self.head.bias
-        project = None if projection is None else projection.step(lengths)
-        h = torch.tanh(self.init_hidden(prior))  # (M, H)
+        head_weight, head_bias = self.head.weight.t(), self.head.bias  # (H, P), (P,)
         previous = last_pose  # (M, P)
+        project = None
+        if projection is not None:  # the steps carry bone rows in metres (BodyProjection)
+            pose_weight, prior_gates, head_weight, head_bias, previous, teacher, project = (
+                projection.in_bone_rows(pose_weight.t(), prior_gates, head_weight, head_bias,
+                                        previous, teacher, lengths))
+            pose_weight = pose_weight.t()
+        pose_weight, head_weight = pose_weight.contiguous(), head_weight.contiguous()
+        # Everything the steps read is a local: a module attribute costs about 0.5 us a look-up.
+        weight_hh, bias_hh = cell.weight_hh, cell.bias_hh
+        h = torch.tanh(self.init_hidden(prior))  # (M, H)
         outputs = []
         for t in range(steps):
             h = torch.gru_cell(previous, h, pose_weight, weight_hh, prior_gates, bias_hh)
@@ -389,7 +422,8 @@ class PoseGenerator(nn.Module):
             outputs.append(previous)
             if feed_teacher is not None and t + 1 < steps:
                 previous = torch.where(feed_teacher[:, t, None], teacher[:, t], previous)
-        return torch.stack(outputs, dim=1)
+        future = torch.stack(outputs, dim=1)  # (M, steps, P)
+        return future if projection is None else projection.pose_rows(future)
 
 
 class GeneratorBank(nn.Module):
@@ -438,7 +472,6 @@ class GeneratorBank(nn.Module):
         feed_teacher ``(N, M, steps - 1)`` bool, ``lengths (N, M, J-1)``: as for
         :meth:`PoseGenerator.forward`. Returns ``(N, M, steps, P)``.
         """
-        groups, rows = prior.shape[:2]
         pose_weight, prior_weight = self.weight_ih.split(
             [self.pose_dim, self.weight_ih.shape[-1] - self.pose_dim], dim=-1)
         pose_weight = pose_weight.transpose(1, 2)  # (N, P, 3H)
@@ -450,8 +483,12 @@ class GeneratorBank(nn.Module):
         prior_gates = torch.baddbmm(self.bias_ih[:, None], prior, prior_weight.transpose(1, 2))
         h = torch.tanh(torch.baddbmm(self.init_bias[:, None], prior,
                                      self.init_weight.transpose(1, 2)))  # (N, M, H)
-        project = None if projection is None else projection.step(lengths.flatten(0, 1))
         previous = last_pose  # (N, M, P)
+        project = None
+        if projection is not None:  # the steps carry bone rows in metres (BodyProjection)
+            pose_weight, prior_gates, head_weight, head_bias, previous, teacher, project = (
+                projection.in_bone_rows(pose_weight, prior_gates, head_weight, head_bias,
+                                        previous, teacher, lengths))
         outputs = []
         hidden = h.shape[-1]
         for t in range(steps):
@@ -466,11 +503,12 @@ class GeneratorBank(nn.Module):
             h = torch.lerp(candidate, h, update)
             previous = previous + torch.baddbmm(head_bias, h, head_weight)
             if project is not None:
-                previous = project(previous.flatten(0, 1)).view(groups, rows, -1)
+                previous = project(previous)
             outputs.append(previous)
             if feed_teacher is not None and t + 1 < steps:
                 previous = torch.where(feed_teacher[:, :, t, None], teacher[:, :, t], previous)
-        return torch.stack(outputs, dim=2)
+        future = torch.stack(outputs, dim=2)  # (N, M, steps, P)
+        return future if projection is None else projection.pose_rows(future)
 
 
 class PoseModule(nn.Module):
