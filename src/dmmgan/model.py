@@ -327,23 +327,27 @@ class BodyProjection(nn.Module):
         """Bones in metres, flat rows ``(..., P)`` -> the normalised poses ``(..., P)``."""
         return torch.addcmul(self.offset, bones @ self.to_joints, self.inverse_std)
 
-    def in_bone_rows(self, input_weight: Tensor, input_bias: Tensor, head_weight: Tensor,
-                     head_bias: Tensor, start: Tensor, teacher: Tensor | None, lengths: Tensor
+    def in_bone_rows(self, input_weight: Tensor, head_weight: Tensor, head_bias: Tensor,
+                     start: Tensor, teacher: Tensor | None, lengths: Tensor
                      ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor | None,
                                 Callable[[Tensor], Tensor]]:
-        """A roll-out's terms on normalised poses -> the same terms on bone rows, and the step's
-        projection (:meth:`rescale` onto ``lengths (..., J-1)``).
+        """A roll-out's terms on normalised poses -> the same terms on bone rows: ``(centre,
+        input_weight, head_weight, head_bias, start, teacher, rescale)``.
 
         The step reads the previous pose through ``input_weight (..., P, G)`` (a right-hand
-        factor) plus ``input_bias (..., M, G)``, and adds ``h @ head_weight + head_bias`` to it
-        (``(..., H, P)``, ``(..., 1, P)``); ``start (..., M, P)`` is the first step's pose,
-        ``teacher (..., M, T, P)`` the poses teacher forcing feeds (or ``None``). With ``pose =
-        (bones @ to_joints) * inverse_std + offset``, ``pose @ W = bones @ (to_joints @
-        diag(inverse_std) @ W) + offset @ W``, and a pose change ``d`` is the bone change ``(d *
-        std) @ to_bones``.
+        factor), and adds ``h @ head_weight + head_bias`` to it (``(..., H, P)``, ``(..., 1,
+        P)``); ``start (..., M, P)`` is the first step's pose, ``teacher (..., M, T, P)`` the
+        poses teacher forcing feeds (or ``None``). The bone rows' step reads ``(bones - centre)
+        @ input_weight``: ``centre (P,)`` is the bone rows of the mean pose, so that ``pose =
+        ((bones - centre) @ to_joints) * inverse_std`` and ``pose @ W = (bones - centre) @
+        (to_joints @ diag(inverse_std) @ W)``. Centred, the product's input is as small as the
+        z-scores: with the mean folded into a constant instead, bfloat16's rounding of the two
+        large terms that cancel moved the first step's critic loss by 10%
+        (tests/test_devices.py). A pose change ``d`` is the bone change ``(d * std) @
+        to_bones``; ``rescale`` (:meth:`rescale` onto ``lengths (..., J-1)``) is the step's
+        projection.
         """
-        bone_input = self.to_joints @ (self.inverse_std[:, None] * input_weight)
-        return (bone_input, input_bias + (self.offset @ input_weight).unsqueeze(-2),
+        return (self.mean @ self.to_bones, self.to_joints @ (self.inverse_std[:, None] * input_weight),
                 (head_weight * self.std) @ self.to_bones, (head_bias * self.std) @ self.to_bones,
                 self.bone_rows(start), None if teacher is None else self.bone_rows(teacher),
                 self.rescale(lengths))
@@ -404,10 +408,11 @@ class PoseGenerator(nn.Module):
         head_weight, head_bias = self.head.weight.t(), self.head.bias  # (H, P), (P,)
         previous = last_pose  # (M, P)
         project = None
+        centre = None
         if projection is not None:  # the steps carry bone rows in metres (BodyProjection)
-            pose_weight, prior_gates, head_weight, head_bias, previous, teacher, project = (
-                projection.in_bone_rows(pose_weight.t(), prior_gates, head_weight, head_bias,
-                                        previous, teacher, lengths))
+            centre, pose_weight, head_weight, head_bias, previous, teacher, project = (
+                projection.in_bone_rows(pose_weight.t(), head_weight, head_bias, previous,
+                                        teacher, lengths))
             pose_weight = pose_weight.t()
         pose_weight, head_weight = pose_weight.contiguous(), head_weight.contiguous()
         # Everything the steps read is a local: a module attribute costs about 0.5 us a look-up.
@@ -415,7 +420,8 @@ class PoseGenerator(nn.Module):
         h = torch.tanh(self.init_hidden(prior))  # (M, H)
         outputs = []
         for t in range(steps):
-            h = torch.gru_cell(previous, h, pose_weight, weight_hh, prior_gates, bias_hh)
+            inputs = previous if centre is None else previous - centre
+            h = torch.gru_cell(inputs, h, pose_weight, weight_hh, prior_gates, bias_hh)
             previous = previous + torch.addmm(head_bias, h, head_weight)  # previous + delta
             if project is not None:
                 previous = project(previous)
@@ -485,16 +491,18 @@ class GeneratorBank(nn.Module):
                                      self.init_weight.transpose(1, 2)))  # (N, M, H)
         previous = last_pose  # (N, M, P)
         project = None
+        centre = None
         if projection is not None:  # the steps carry bone rows in metres (BodyProjection)
-            pose_weight, prior_gates, head_weight, head_bias, previous, teacher, project = (
-                projection.in_bone_rows(pose_weight, prior_gates, head_weight, head_bias,
-                                        previous, teacher, lengths))
+            centre, pose_weight, head_weight, head_bias, previous, teacher, project = (
+                projection.in_bone_rows(pose_weight, head_weight, head_bias, previous, teacher,
+                                        lengths))
         outputs = []
         hidden = h.shape[-1]
         for t in range(steps):
             # torch's GRU cell in six operations after the two products: the reset and update
             # gates share one sum and one sigmoid, and (1 - z) n + z h is one lerp.
-            input_gates = torch.baddbmm(prior_gates, previous, pose_weight)  # (N, M, 3H)
+            inputs = previous if centre is None else previous - centre
+            input_gates = torch.baddbmm(prior_gates, inputs, pose_weight)  # (N, M, 3H)
             hidden_gates = torch.baddbmm(bias_hh, h, weight_hh)  # (N, M, 3H)
             reset, update = torch.sigmoid(input_gates[..., :2 * hidden]
                                           + hidden_gates[..., :2 * hidden]).chunk(2, -1)
