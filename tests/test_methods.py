@@ -275,3 +275,22 @@ def test_stpotr_onnx_export_takes_any_batch(tmp_path, synthetic_archive) -> None
     for batch in (histories[:1], histories):  # the trace used batch 2
         (joints,) = session.run(None, {"history": batch.astype(np.float32)})
         np.testing.assert_allclose(joints, predictor.predict_numpy(batch), atol=1e-4, rtol=0)
+
+
+def test_the_learning_rate_follows_the_minutes_where_they_run_out_first(synthetic_archive) -> None:
+    """A run stopped by its minutes ends its decay too: the budget spent is the larger share."""
+    protocol = get_protocol("dmmgan")
+    windows = make_windows(synthetic_archive, protocol, "train")
+    config = _tiny_run_config("stpotr", steps=100)
+    trainer = build_trainer(config, protocol, synthetic_archive, windows)
+    trainer.state.step, trainer.state.elapsed = 10, 45.0
+    assert trainer.budget_spent() == pytest.approx(0.1)  # no minutes: the steps
+    trainer.config.train.minutes = 1.0
+    assert trainer.budget_spent() == pytest.approx(0.75)  # 45 s of 60
+    trainer.state.step = 90
+    assert trainer.budget_spent() == pytest.approx(0.9)  # the steps run out first
+    trainer.state.elapsed = 120.0
+    assert trainer.budget_spent() == 1.0
+    STEPS["stpotr"](trainer, make_batch(trainer, windows))
+    rate = trainer.optimizers["model"].param_groups[0]["lr"]
+    assert rate == pytest.approx(0.1 * config.train.learning_rate)  # the end of the decay

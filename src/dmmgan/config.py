@@ -68,7 +68,8 @@ class TrainConfig:
     minutes: float = 0.0
     batch_size: int = 64
     # Adam with beta1 = 0.5, as usual for WGAN-GP; the generator's rate decays linearly to
-    # 10% over the budget, which steadies the best-of-N error at the end.
+    # 10% over the budget (steps, or minutes where they run out first: Trainer.budget_spent),
+    # which steadies the best-of-N error at the end.
     learning_rate: float = 1e-3
     critic_learning_rate: float = 2e-4
     gradient_clip: float = 1.0
@@ -96,7 +97,7 @@ class TrainConfig:
     # the closest pair of samples, summed over frames, against similarity_epsilon * T_pred;
     # "sequence": every pair of non-best samples at least similarity_epsilon *
     # sqrt(T_pred * (J - 1)) apart as whole sequences (APD's distance); "paper": the paper's own
-    # formula, which diverges. Applied for the first similarity_fraction of the step budget
+    # formula, which diverges. Applied for the first similarity_fraction of the budget
     # (the paper's M steps); switching it off lets the diversity collapse (docs/RESULTS.md),
     # so it stays on.
     similarity_variant: str = "hinge"

@@ -102,6 +102,19 @@ class Trainer:
         """The context of the forward passes and losses (:func:`dmmgan.devices.autocast`)."""
         return autocast(self.device, self.precision)
 
+    def budget_spent(self) -> float:
+        """The share of the budget spent, in ``[0, 1]``: the steps done over ``train.steps``,
+        or the minutes over ``train.minutes`` where those run out first. The learning rate's
+        decay and the similarity loss's first M steps follow it, so that they end with the
+        run on a machine slower than planned too (a run stopped by its minutes at 87% of its
+        steps had kept twice its final rate, session 19). DLow's two stages are counted in
+        steps: its sampler needs the finished CVAE."""
+        cfg = self.config.train
+        spent = self.state.step / cfg.steps
+        if cfg.minutes:
+            spent = max(spent, self.state.elapsed / (60 * cfg.minutes))
+        return min(spent, 1.0)
+
     def local_rng(self) -> dict[str, torch.Tensor]:
         """This process's global random states: torch's CPU one, and CUDA's on a GPU."""
         states = {"torch": torch.get_rng_state()}
@@ -447,7 +460,7 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
             terms["floor"] = losses.floor_loss(hip_height, pose_height, batch["floor"],
                                                margin=trainer.floor_margin)
             factors["floor"] = cfg.floor_weight
-        if cfg.uses_similarity and trainer.state.step < cfg.similarity_fraction * cfg.steps:
+        if cfg.uses_similarity and trainer.budget_spent() < cfg.similarity_fraction:
             terms["similarity"] = losses.similarity_loss(
                 metres.unflatten(-1, (-1, 3)), epsilon=similarity_thresholds(trainer),
                 variant=cfg.similarity_variant, exclude=similarity_excluded(trainer, best),
@@ -455,7 +468,7 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
                                                      device=metres.device))
             factors["similarity"] = cfg.similarity_weight
         terms = {key: value.float() for key, value in terms.items()}
-    values = _update(trainer, "generator", terms, factors, trainer.state.step / cfg.steps)
+    values = _update(trainer, "generator", terms, factors, trainer.budget_spent())
     return {**values, "critic": critic_loss.item(), "penalty": penalty.item()}
 
 
@@ -597,7 +610,7 @@ def stpotr_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
         terms = {"pose": F.mse_loss(pose[:, 0].float(), batch["future_pose"]),
                  "hip": F.mse_loss(hip[:, 0].float(), batch["future_hip"])}
     return _update(trainer, "model", terms, {"pose": 1.0, "hip": trainer.config.model.hip_weight},
-                   trainer.state.step / trainer.config.train.steps)
+                   trainer.budget_spent())
 
 
 STEPS = {"dmmgan": dmmgan_step, "dlow": dlow_step, "stpotr": stpotr_step}
