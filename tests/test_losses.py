@@ -15,6 +15,7 @@ from dmmgan.losses import (
     generator_adversarial_loss,
     gradient_penalty,
     horizon_weights,
+    multimodal_loss,
     pose_distance_per_sample,
     similarity_loss,
     teacher_forcing_loss,
@@ -378,6 +379,22 @@ def test_frame_weights_move_the_similarity_to_the_far_frames() -> None:
     linear = similarity_loss(pred, epsilon=2.0, variant="hinge", frame_weights=weights)
     assert uniform.item() == pytest.approx((2.0 - 1.0) ** 2)
     assert linear.item() == pytest.approx((2.0 - 2.0 / 3.0) ** 2)
+
+
+def test_frame_weights_of_the_pose_data_terms_weigh_each_frame_and_feature() -> None:
+    # One window, T = 2 frames, D = 2 features: errors 1 at the first frame, 2 at the second,
+    # in the first feature only. Linear frame weights (2/3, 4/3) times feature weights (1, 3)
+    # give mean((2/3 * 1 * 1, 0, 4/3 * 1 * 4, 0)) = (2/3 + 16/3) / 4 = 1.5.
+    target = torch.zeros(1, 2, 2, dtype=torch.float64)
+    pred = target.clone()[:, None].repeat(1, 3, 1, 1)  # (B, N, T, D)
+    pred[0, 1, :, 0] = torch.tensor([1.0, 2.0], dtype=torch.float64)
+    weights = horizon_weights(2, "linear").double()[:, None] * torch.tensor([1.0, 3.0], dtype=torch.float64)
+    assert weights.shape == (2, 2)
+    assert best_of_n_loss(pred, target, torch.tensor([1]), weights).item() == pytest.approx(1.5)
+    assert best_of_n_loss(pred, target, torch.tensor([1])).item() == pytest.approx(5.0 / 4.0)
+    loss = multimodal_loss(pred, target[:, None], torch.tensor([[True]]), match=torch.tensor([[1]]),
+                           weights=weights)
+    assert loss.item() == pytest.approx(1.5)
 
 
 def test_sequence_similarity_is_a_hinge_on_every_pair_of_whole_sequences() -> None:

@@ -122,6 +122,8 @@ def test_configs_reject_unknown_and_derived_keys(tmp_path):
         RunConfig.from_dict({"model": {"num_samples": 5}})
     with pytest.raises(ConfigError, match="unknown variant"):
         RunConfig.from_dict({"train": {"variant": "gan"}})
+    with pytest.raises(ConfigError, match="unknown pose_loss_horizon"):
+        RunConfig.from_dict({"train": {"pose_loss_horizon": "late"}})
     with pytest.raises(ConfigError, match="unknown similarity_horizon"):
         RunConfig.from_dict({"train": {"similarity_horizon": "late"}})
     with pytest.raises(ConfigError, match="similarity_scale = 'uniform'"):
@@ -293,7 +295,7 @@ def test_dmmgan_step_uses_the_multimodal_term_and_keeps_bone_lengths(synthetic_a
     assert values["bone"] < 1e-8  # lengths are correct by construction
     sequence = RunConfig.from_dict({"train": {"batch_size": 8, "multimodal_pool": 2000, "similarity_variant": "sequence",
                                               "similarity_scale": "uniform", "similarity_horizon": "linear",
-                                              "onset_weight": 8.0}})
+                                              "pose_loss_horizon": "linear", "onset_weight": 8.0}})
     trainer = build_trainer(sequence, protocol, synthetic_archive, windows)
     assert 0 < trainer.onset_margin < 1
     values = dmmgan_step(trainer, make_batch(trainer, windows))

@@ -127,6 +127,10 @@ class TrainConfig:
     # the summed per-joint distance and the MSE on z-scores, in which a hip coordinate weighs
     # ~250 times a wrist coordinate.
     pose_loss: str = "metric"
+    # How the future frames weigh in the pose data terms (best-of-N, teacher forcing,
+    # multimodal, explorer pull): "uniform" (the paper) or "linear" (frame k of T weighs
+    # 2k / (T + 1), mean 1), which leans them toward the last frames that FDE measures.
+    pose_loss_horizon: str = "uniform"
     # Multimodal pseudo ground truth (as in DLow's and GSPS's multimodal losses): for each
     # training window, up to multimodal_futures futures of other training sequences whose last
     # observed pose lies within multimodal_threshold (the metric's, metres) of its own, drawn
@@ -201,6 +205,9 @@ class TrainConfig:
                               f"{', '.join(MULTIMODAL_MATCHES)}")
         if self.critic_from not in CRITIC_FROM:
             raise ConfigError(f"unknown critic_from {self.critic_from!r}; valid: {', '.join(CRITIC_FROM)}")
+        if self.pose_loss_horizon not in SIMILARITY_HORIZONS:
+            raise ConfigError(f"unknown pose_loss_horizon {self.pose_loss_horizon!r}; valid: "
+                              f"{', '.join(SIMILARITY_HORIZONS)}")
         if self.pose_loss not in POSE_LOSSES:
             raise ConfigError(f"unknown pose_loss {self.pose_loss!r}; valid: {', '.join(POSE_LOSSES)}")
         for name in ("multimodal_weight", "multimodal_threshold", "pose_prior_weight", "onset_weight",

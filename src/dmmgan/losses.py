@@ -17,7 +17,8 @@ from scipy.optimize import linear_sum_assignment
 from torch import Tensor
 
 SIMILARITY_VARIANTS = ("paper", "hinge", "sequence")
-# How the frames of a future weigh in the similarity loss: all alike (the paper), or growing
+# How the frames of a future weigh in the similarity loss (and, by pose_loss_horizon, in the
+# pose data terms): all alike (the paper), or growing
 # linearly with the horizon (frame k of T weighs 2k / (T + 1); the mean weight is 1).
 SIMILARITY_HORIZONS = ("uniform", "linear")
 
@@ -61,8 +62,9 @@ def best_sample_index(pred: Tensor, target: Tensor) -> Tensor:
 
 def weighted_mse(pred: Tensor, target: Tensor, weights: Tensor | None = None) -> Tensor:
     """``mean (w_k (pred - target)^2)`` over all elements, with per-feature weights
-    ``weights (D,)`` on the last axis (``None``: all 1, the plain MSE). pred and target
-    ``(..., D)`` of the same shape -> scalar."""
+    ``weights (D,)`` on the last axis, or per frame and feature ``(T, D)`` on the last two
+    (``None``: all 1, the plain MSE). pred and target ``(..., T, D)`` of the same shape ->
+    scalar."""
     squared = (pred - target).pow(2)
     return (squared if weights is None else squared * weights).mean()
 
@@ -102,7 +104,7 @@ def multimodal_loss(pred: Tensor, futures: Tensor, valid: Tensor, *, match: Tens
     average of the processes' losses is the whole batch's mean.
 
     pred ``(B, N, T, D)``, futures ``(B, K, T, D)``, valid ``(B, K)`` bool, match ``(B, K)``
-    long, ``weights (D,)`` -> scalar.
+    long, ``weights (D,)`` or ``(T, D)`` as in :func:`weighted_mse` -> scalar.
     """
     rows = torch.arange(pred.shape[0], device=pred.device)[:, None]
     squared = (pred[rows, match] - futures).pow(2)  # (B, K, T, D)
@@ -157,9 +159,10 @@ def distinct_matches(distance: Tensor, valid: Tensor, exclude: Tensor | None = N
 
 
 def horizon_weights(frames: int, horizon: str, *, device: torch.device | None = None) -> Tensor:
-    """The similarity loss's weight of each future frame ``(T,)``, mean 1: ``"uniform"`` all 1;
-    ``"linear"`` frame ``k`` (1-based) weighs ``2k / (T + 1)``, so two futures need not part at
-    once, as a person's cannot, and may part more the farther ahead they are."""
+    """The weight of each future frame ``(T,)`` in the similarity loss (or in the pose data
+    terms, ``pose_loss_horizon``), mean 1: ``"uniform"`` all 1; ``"linear"`` frame ``k``
+    (1-based) weighs ``2k / (T + 1)``, so two futures need not part at once, as a person's
+    cannot, and may part more the farther ahead they are."""
     if horizon not in SIMILARITY_HORIZONS:
         raise ValueError(f"unknown similarity horizon {horizon!r}; valid: {', '.join(SIMILARITY_HORIZONS)}")
     if horizon == "uniform":

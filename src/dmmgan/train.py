@@ -369,7 +369,11 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
                 best = losses.best_sample_index(metres.unflatten(-1, (-1, 3)), true_joints[:, :, 1:])
         # Per-feature weights of the pose MSE terms: metres (rescaled) or z-scores (None).
         variance = stats["pose_std"].pow(2)
-        weights = variance / variance.mean() if cfg.pose_loss == "metric" else None
+        weights = variance / variance.mean() if cfg.pose_loss == "metric" else None  # (P,)
+        if cfg.pose_loss_horizon != "uniform":
+            frames = losses.horizon_weights(pose.shape[2], cfg.pose_loss_horizon,
+                                            device=pose.device)[:, None]  # (T, 1)
+            weights = frames if weights is None else frames * weights  # (T, P)
         rows = torch.arange(batch_size, device=pose.device)
         chosen = critic_choices(trainer)  # (B, k)
         predicted = torch.cat([pose[rows, best][:, None], pose[rows[:, None], chosen]], 1)  # (B, 1 + k, T, P)
