@@ -23,7 +23,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from dmmgan.losses import SIMILARITY_HORIZONS, SIMILARITY_VARIANTS
+from dmmgan.losses import HORIZONS, SIMILARITY_VARIANTS
 from dmmgan.methods import METHODS, MethodConfig
 from dmmgan.model import ModelConfig
 from dmmgan.protocols import Protocol
@@ -194,9 +194,9 @@ class TrainConfig:
         if self.similarity_scale not in SIMILARITY_SCALES:
             raise ConfigError(f"unknown similarity_scale {self.similarity_scale!r}; valid: "
                               f"{', '.join(SIMILARITY_SCALES)}")
-        if self.similarity_horizon not in SIMILARITY_HORIZONS:
+        if self.similarity_horizon not in HORIZONS:
             raise ConfigError(f"unknown similarity_horizon {self.similarity_horizon!r}; valid: "
-                              f"{', '.join(SIMILARITY_HORIZONS)}")
+                              f"{', '.join(HORIZONS)}")
         if self.similarity_variant == "sequence" and self.similarity_scale != "uniform":
             raise ConfigError("similarity_variant 'sequence' takes one threshold for the whole "
                               "sequence: set similarity_scale = 'uniform'")
@@ -205,9 +205,9 @@ class TrainConfig:
                               f"{', '.join(MULTIMODAL_MATCHES)}")
         if self.critic_from not in CRITIC_FROM:
             raise ConfigError(f"unknown critic_from {self.critic_from!r}; valid: {', '.join(CRITIC_FROM)}")
-        if self.pose_loss_horizon not in SIMILARITY_HORIZONS:
+        if self.pose_loss_horizon not in HORIZONS:
             raise ConfigError(f"unknown pose_loss_horizon {self.pose_loss_horizon!r}; valid: "
-                              f"{', '.join(SIMILARITY_HORIZONS)}")
+                              f"{', '.join(HORIZONS)}")
         if self.pose_loss not in POSE_LOSSES:
             raise ConfigError(f"unknown pose_loss {self.pose_loss!r}; valid: {', '.join(POSE_LOSSES)}")
         for name in ("multimodal_weight", "multimodal_threshold", "pose_prior_weight", "onset_weight",

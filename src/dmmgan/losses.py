@@ -17,10 +17,10 @@ from scipy.optimize import linear_sum_assignment
 from torch import Tensor
 
 SIMILARITY_VARIANTS = ("paper", "hinge", "sequence")
-# How the frames of a future weigh in the similarity loss (and, by pose_loss_horizon, in the
-# pose data terms): all alike (the paper), or growing
-# linearly with the horizon (frame k of T weighs 2k / (T + 1); the mean weight is 1).
-SIMILARITY_HORIZONS = ("uniform", "linear")
+# How the frames of a future weigh in the similarity loss (similarity_horizon) and in the pose
+# data terms (pose_loss_horizon): all alike (the paper), or growing linearly with the horizon
+# (frame k of T weighs 2k / (T + 1); the mean weight is 1).
+HORIZONS = ("uniform", "linear")
 
 
 def pose_distance_per_sample(pred: Tensor, target: Tensor) -> Tensor:
@@ -163,8 +163,8 @@ def horizon_weights(frames: int, horizon: str, *, device: torch.device | None = 
     terms, ``pose_loss_horizon``), mean 1: ``"uniform"`` all 1; ``"linear"`` frame ``k``
     (1-based) weighs ``2k / (T + 1)``, so two futures need not part at once, as a person's
     cannot, and may part more the farther ahead they are."""
-    if horizon not in SIMILARITY_HORIZONS:
-        raise ValueError(f"unknown similarity horizon {horizon!r}; valid: {', '.join(SIMILARITY_HORIZONS)}")
+    if horizon not in HORIZONS:
+        raise ValueError(f"unknown horizon {horizon!r}; valid: {', '.join(HORIZONS)}")
     if horizon == "uniform":
         return torch.ones(frames, device=device)
     return torch.arange(1, frames + 1, device=device, dtype=torch.float32) * (2.0 / (frames + 1))
