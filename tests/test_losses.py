@@ -360,13 +360,16 @@ def test_similarity_loss_leaves_masked_samples_alone(variant) -> None:
         similarity_loss(pred, epsilon=1.0, variant=variant, exclude=mask[:, :3])
 
 
-def test_horizon_weights_grow_linearly_with_mean_one() -> None:
+def test_horizon_weights_grow_with_the_frame_and_have_mean_one() -> None:
     torch.testing.assert_close(horizon_weights(3, "uniform"), torch.ones(3))
     linear = horizon_weights(3, "linear")
     torch.testing.assert_close(linear, torch.tensor([0.5, 1.0, 1.5]))  # 2k / (T + 1)
-    assert horizon_weights(20, "linear").mean().item() == pytest.approx(1.0)
-    with pytest.raises(ValueError, match="uniform.*linear"):
-        horizon_weights(3, "quadratic")
+    quadratic = horizon_weights(3, "quadratic")  # 6k^2 / ((T + 1)(2T + 1)) = k^2 * 6 / 28
+    torch.testing.assert_close(quadratic, torch.tensor([6.0, 24.0, 54.0]) / 28.0)
+    for horizon in ("linear", "quadratic"):
+        assert horizon_weights(20, horizon).mean().item() == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="uniform.*linear.*quadratic"):
+        horizon_weights(3, "cubic")
 
 
 def test_frame_weights_move_the_similarity_to_the_far_frames() -> None:

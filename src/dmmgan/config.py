@@ -110,8 +110,9 @@ class TrainConfig:
     # all of them; "uniform", the paper's one epsilon for every joint, which the hips can only
     # meet by breaking the pelvis. "sequence" takes "uniform" (one threshold).
     similarity_scale: str = "joint"
-    # How the future frames weigh in the similarity loss: "uniform" (the paper) or "linear"
-    # (frame k of T weighs 2k / (T + 1)), so that samples need not part at the first frame.
+    # How the future frames weigh in the similarity loss: "uniform" (the paper), "linear"
+    # (frame k of T weighs 2k / (T + 1)) or "quadratic", so that samples need not part at the
+    # first frame.
     similarity_horizon: str = "uniform"
     # True: the best sample Gamma is left out of the pair search, so the similarity loss
     # spreads the other N - 1 samples and never pushes Gamma away from the truth; False: the
@@ -128,8 +129,9 @@ class TrainConfig:
     # ~250 times a wrist coordinate.
     pose_loss: str = "metric"
     # How the future frames weigh in the pose data terms (best-of-N, teacher forcing,
-    # multimodal, explorer pull): "uniform" (the paper) or "linear" (frame k of T weighs
-    # 2k / (T + 1), mean 1), which leans them toward the last frames that FDE measures.
+    # multimodal, explorer pull): "uniform" (the paper), "linear" (frame k of T weighs
+    # 2k / (T + 1), mean 1), which leans them toward the last frames that FDE measures, or
+    # "quadratic" (6k^2 / ((T + 1)(2T + 1)), mean 1), steeper still.
     pose_loss_horizon: str = "uniform"
     # Multimodal pseudo ground truth (as in DLow's and GSPS's multimodal losses): for each
     # training window, up to multimodal_futures futures of other training sequences whose last

@@ -20,7 +20,7 @@ SIMILARITY_VARIANTS = ("paper", "hinge", "sequence")
 # How the frames of a future weigh in the similarity loss (similarity_horizon) and in the pose
 # data terms (pose_loss_horizon): all alike (the paper), or growing linearly with the horizon
 # (frame k of T weighs 2k / (T + 1); the mean weight is 1).
-HORIZONS = ("uniform", "linear")
+HORIZONS = ("uniform", "linear", "quadratic")
 
 
 def pose_distance_per_sample(pred: Tensor, target: Tensor) -> Tensor:
@@ -162,12 +162,16 @@ def horizon_weights(frames: int, horizon: str, *, device: torch.device | None = 
     """The weight of each future frame ``(T,)`` in the similarity loss (or in the pose data
     terms, ``pose_loss_horizon``), mean 1: ``"uniform"`` all 1; ``"linear"`` frame ``k``
     (1-based) weighs ``2k / (T + 1)``, so two futures need not part at once, as a person's
-    cannot, and may part more the farther ahead they are."""
+    cannot, and may part more the farther ahead they are; ``"quadratic"`` weighs
+    ``6k^2 / ((T + 1)(2T + 1))``, steeper still toward the last frames."""
     if horizon not in HORIZONS:
         raise ValueError(f"unknown horizon {horizon!r}; valid: {', '.join(HORIZONS)}")
     if horizon == "uniform":
         return torch.ones(frames, device=device)
-    return torch.arange(1, frames + 1, device=device, dtype=torch.float32) * (2.0 / (frames + 1))
+    k = torch.arange(1, frames + 1, device=device, dtype=torch.float32)
+    if horizon == "linear":
+        return k * (2.0 / (frames + 1))
+    return k.square() * (6.0 / ((frames + 1) * (2 * frames + 1)))
 
 
 def similarity_loss(pred_pose: Tensor, *, epsilon: float | Tensor, variant: str = "paper",
