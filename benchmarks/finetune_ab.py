@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/finetune_ab.py --data path/to/h36m.npz runs/NAME/last.pt \\
         --steps 800 --out runs/ab-NAME.pt [--set onset_weight=64 ...] [--learning-rate 1e-4]
-        [--draw-seed S]
+        [--draw-seed S] [--ema 0.99 --ema 0.998 ...]
 
 Loads the model, critic and optimizer states of ``last.pt`` (any process count) into a trainer
 of its own config with the ``[train]`` overrides of ``--set KEY=VALUE``, takes ``--steps`` steps
@@ -11,7 +11,10 @@ schedule by default), and writes ``--out``, a checkpoint like ``best.pt`` for
 ``validate_realism.py``. Two arms started from the same file at the same time, one with and one
 without an override, differ only by it (and by their random draws), which two separately
 trained runs of an hour do not (session 17: 0.01 m of validation ADE between two runs of one
-config). Prints JSON: the arm, its settings and its seconds a step.
+config). ``--ema DECAY`` (repeatable) also keeps an exponential moving average of the model's
+weights over the arm's steps and writes it beside ``--out`` as ``OUT-emaDECAY.pt``: the raw and
+the averaged weights of one trajectory, side by side. Prints JSON: the arm, its settings and
+its seconds a step.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import tomllib
 from pathlib import Path
 
 import torch
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 
 from dmmgan.allocator import keep_freed_memory
 from dmmgan.checkpoint import load_checkpoint, load_state, save_checkpoint
@@ -46,6 +50,8 @@ def main() -> None:
     parser.add_argument("--draw-seed", type=int,
                         help="reseed the batches' and the steps' random draws (default: the "
                              "config's seed; the normaliser and the pools keep it)")
+    parser.add_argument("--ema", type=float, action="append", default=[], metavar="DECAY",
+                        help="also write the weights' moving average at this decay (repeatable)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     keep_freed_memory()
@@ -68,7 +74,15 @@ def main() -> None:
     if any(not torch.allclose(torch.as_tensor(trainer.normalizer.to_arrays()[k]), v)
            for k, v in saved_stats.items()):
         raise SystemExit("the rebuilt normaliser differs from the checkpoint's")
-    load_state(trainer.model, content["model"], what="model", path=args.checkpoint)
+    averaged = "trained_model" in content  # a run with train.ema_decay
+    load_state(trainer.model, content["trained_model" if averaged else "model"], what="model",
+               path=args.checkpoint)
+    if trainer.average is not None:
+        if not averaged:
+            raise SystemExit("--set ema_decay needs a run that kept its weights' average")
+        load_state(trainer.average.module, content["model"], what="averaged model",
+                   path=args.checkpoint)
+        trainer.average.n_averaged.fill_(content["average_count"])
     load_state(trainer.critic, content["critic"], what="critic", path=args.checkpoint)
     for name, optimizer in trainer.optimizers.items():
         optimizer.load_state_dict(content["optimizers"][name])
@@ -77,14 +91,23 @@ def main() -> None:
         torch.manual_seed(args.draw_seed)
     trainer.model.train()
     trainer.critic.train()
+    averages = {decay: AveragedModel(trainer.model, multi_avg_fn=get_ema_multi_avg_fn(decay))
+                for decay in args.ema}
     start = time.monotonic()
     for _ in range(args.steps):
         dmmgan_step(trainer, make_batch(trainer, windows))
+        trainer.update_average()
         trainer.state.step += 1
+        for average in averages.values():
+            average.update_parameters(trainer.model)
     seconds = (time.monotonic() - start) / args.steps
     trainer.state.step = content["state"]["step"] + args.steps
     trainer.model.eval()
     save_checkpoint(args.out, trainer.payload(with_training_state=False))
+    for decay, average in averages.items():
+        trainer.predicting.load_state_dict(average.module.state_dict())
+        save_checkpoint(args.out.with_name(f"{args.out.stem}-ema{decay:g}.pt"),
+                        trainer.payload(with_training_state=False))
     print(json.dumps({"from": args.checkpoint, "out": str(args.out), "steps": args.steps,
                       "learning_rate": rate, "overrides": overrides, "draw_seed": args.draw_seed,
                       "seconds_a_step": round(seconds, 3)}))

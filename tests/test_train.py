@@ -124,6 +124,9 @@ def test_configs_reject_unknown_and_derived_keys(tmp_path):
         RunConfig.from_dict({"train": {"variant": "gan"}})
     with pytest.raises(ConfigError, match="unknown pose_loss_horizon"):
         RunConfig.from_dict({"train": {"pose_loss_horizon": "late"}})
+    for decay in (-0.1, 1.0):
+        with pytest.raises(ConfigError, match=r"ema_decay must be in \[0, 1\)"):
+            RunConfig.from_dict({"train": {"ema_decay": decay}})
     with pytest.raises(ConfigError, match="unknown similarity_horizon"):
         RunConfig.from_dict({"train": {"similarity_horizon": "late"}})
     with pytest.raises(ConfigError, match="similarity_scale = 'uniform'"):
@@ -441,6 +444,45 @@ def test_training_stops_at_the_first_non_finite_loss(tmp_path, tiny_config_path,
     saved = load_checkpoint(out / "last.pt")
     assert saved["state"]["step"] == 2  # checkpoint_every = 2: the good state, not overwritten
     assert all(torch.isfinite(value).all() for value in saved["model"].values())
+
+
+def test_the_moving_average_of_the_weights_predicts_and_resumes(tmp_path, tiny_config_path,
+                                                                synthetic_archive):
+    def run(out: Path, steps: int, resume: bool = False, decay: float = 0.75) -> dict:
+        config = None
+        if not resume:
+            config = RunConfig.from_file(tiny_config_path)
+            config.train.ema_decay = decay
+        train(config, archive=synthetic_archive, protocol=get_protocol("dmmgan"), out=out,
+              steps=steps, resume=resume, progress=False)
+        return load_checkpoint(out / "last.pt")
+
+    whole, plain = run(tmp_path / "whole", 2), run(tmp_path / "plain", 2, decay=0.0)
+    assert "trained_model" not in plain  # without the average, the checkpoints are as before
+    first = run(tmp_path / "split", 1)
+    resumed = run(tmp_path / "split", 2, resume=True)
+    assert first["average_count"] == 1 and whole["average_count"] == resumed["average_count"] == 2
+    for name, trained in whole["trained_model"].items():
+        # The average starts as the first step's weights, then w_avg <- 0.75 w_avg + 0.25 w.
+        assert torch.equal(first["model"][name], first["trained_model"][name]), name
+        torch.testing.assert_close(whole["model"][name],
+                                   0.75 * first["trained_model"][name] + 0.25 * trained, msg=name)
+        assert torch.equal(trained, plain["model"][name]), name  # the average does not train
+        torch.testing.assert_close(resumed["trained_model"][name], trained, msg=name)
+        torch.testing.assert_close(resumed["model"][name], whole["model"][name], msg=name)
+    assert any(not torch.equal(whole["model"][name], trained)
+               for name, trained in whole["trained_model"].items())
+    # best.pt and the predictor hold the average; a run that lost its trained weights cannot resume.
+    best = load_checkpoint(tmp_path / "whole" / "best.pt")
+    assert "trained_model" not in best
+    predictor = Predictor.from_checkpoint(tmp_path / "whole" / "best.pt")
+    for name, value in predictor.model.state_dict().items():
+        assert torch.equal(value, best["model"][name]), name
+    del whole["trained_model"]
+    save_checkpoint(tmp_path / "lost" / "last.pt", whole)
+    with pytest.raises(CheckpointError, match="holds no trained weights"):
+        train(None, archive=synthetic_archive, protocol=get_protocol("dmmgan"), out=tmp_path / "lost",
+              steps=3, resume=True, progress=False)
 
 
 def test_a_checkpoint_with_damaged_bytes_is_refused(tmp_path, tiny_checkpoint):

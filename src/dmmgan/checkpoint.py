@@ -7,8 +7,11 @@ loading never unpickles arbitrary objects. It holds:
 - ``format``, ``format_version`` and ``package_version``;
 - ``config`` (the resolved :class:`~dmmgan.config.RunConfig` as a dict), ``protocol``,
   ``skeleton`` and the ``normalizer`` statistics: everything needed to rebuild and use the model;
-- ``model`` (and, for training, ``critic``, ``optimizers``, ``rng`` and ``state``: the step,
-  the elapsed time and the best validation score).
+- ``model``, the weights that predict (and, for training, ``critic``, ``optimizers``, ``rng``
+  and ``state``: the step, the elapsed time and the best validation score). A run with
+  ``train.ema_decay`` predicts with the moving average of its weights: its ``model`` is that
+  average, and for training it also holds ``trained_model``, the weights the optimizer trains,
+  and ``average_count``, the steps the average holds.
 
 Files are written to a temporary name in the same folder and renamed into place, so a run
 killed halfway leaves the previous checkpoint intact. A SHA-256 ``checksum`` of every tensor's

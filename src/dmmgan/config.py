@@ -73,6 +73,11 @@ class TrainConfig:
     learning_rate: float = 1e-3
     critic_learning_rate: float = 2e-4
     gradient_clip: float = 1.0
+    # > 0: the model that validates, predicts and is saved as best.pt is an exponential moving
+    # average of the trained weights, w_avg <- ema_decay * w_avg + (1 - ema_decay) * w after
+    # every step (torch.optim.swa_utils; last.pt keeps the trained weights too, to resume).
+    # 0: the trained weights themselves (the paper).
+    ema_decay: float = 0.0
     # Loss weights. The best-of-N MSE (normalised units) is the main signal; the others shape it.
     best_weight: float = 1.0
     hip_weight: float = 1.0
@@ -220,6 +225,8 @@ class TrainConfig:
                      "critic_samples", "multimodal_futures", "multimodal_pool", "pose_prior_poses"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"train.{name} must be >= 1, got {getattr(self, name)}")
+        if not 0 <= self.ema_decay < 1:
+            raise ConfigError(f"train.ema_decay must be in [0, 1), got {self.ema_decay}")
         if not 0 <= self.penalty_samples <= self.critic_samples:
             raise ConfigError(f"train.penalty_samples must be in [0, critic_samples = "
                               f"{self.critic_samples}], got {self.penalty_samples}")

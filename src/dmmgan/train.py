@@ -29,6 +29,7 @@ and interpolations as one.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -41,6 +42,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 from tqdm.auto import tqdm
 
 from dmmgan import losses
@@ -115,6 +117,19 @@ class Trainer:
             spent = max(spent, self.state.elapsed / (60 * cfg.minutes))
         return min(spent, 1.0)
 
+    @property
+    def predicting(self) -> torch.nn.Module:
+        """The module whose weights validate, predict and are saved as the checkpoint's
+        ``model``: the moving average of the trained weights where ``train.ema_decay > 0``,
+        else the trained model itself."""
+        return self.model if self.average is None else self.average.module
+
+    def update_average(self) -> None:
+        """Fold the trained weights into their moving average, after every step (or nothing
+        without ``train.ema_decay``)."""
+        if self.average is not None:
+            self.average.update_parameters(self.model)
+
     def local_rng(self) -> dict[str, torch.Tensor]:
         """This process's global random states: torch's CPU one, and CUDA's on a GPU."""
         states = {"torch": torch.get_rng_state()}
@@ -132,11 +147,14 @@ class Trainer:
             "protocol": self.protocol.to_dict(),
             "skeleton": self.archive.skeleton.to_dict(),
             "normalizer": {k: torch.from_numpy(v) for k, v in self.normalizer.to_arrays().items()},
-            "model": self.model.state_dict(),
+            "model": self.predicting.state_dict(),
             "state": self.state.to_dict(),
             "data": {"source": self.archive.source, "fingerprint": self.train_windows.fingerprint},
         }
         if with_training_state:
+            if self.average is not None:  # the weights the optimizer trains, to resume them
+                content["trained_model"] = self.model.state_dict()
+                content["average_count"] = int(self.average.n_averaged)
             if self.critic is not None:
                 content["critic"] = self.critic.state_dict()
             content["optimizers"] = {name: optimizer.state_dict()
@@ -148,9 +166,14 @@ class Trainer:
         return content
 
     def __post_init__(self) -> None:
-        self.predictor = Predictor(model=self.model, normalizer=self.normalizer,
-                                   protocol=self.protocol, skeleton=self.archive.skeleton,
-                                   device=self.device)
+        predictor = functools.partial(Predictor, normalizer=self.normalizer, protocol=self.protocol,
+                                      skeleton=self.archive.skeleton, device=self.device)
+        self.predictor = predictor(model=self.model)  # which gives the model its normalisation
+        decay = self.config.train.ema_decay
+        self.average = None
+        if decay > 0:  # a copy of the model, normalisation included, whose weights follow it
+            self.average = AveragedModel(self.model, multi_avg_fn=get_ema_multi_avg_fn(decay)).eval()
+            self.predictor = predictor(model=self.average.module)
         if self.critic is not None:
             self.critic.to(self.device)
         cfg = self.config.train
@@ -256,7 +279,11 @@ def restore_trainer(path: Path, archive: MotionArchive, *, device: str | torch.d
                               f"split of {archive.source!r} differs from it; resume with the "
                               "--data it started with")
     model, critic, optimizers = _networks(config, device)  # on the device before Adam's states load
-    load_state(model, content["model"], what="model", path=path)
+    averaged = config.train.ema_decay > 0
+    if averaged and "trained_model" not in content:
+        raise CheckpointError(f"{str(path)!r} is a run with train.ema_decay, but holds no "
+                              "trained weights beside their average: it cannot be resumed")
+    load_state(model, content["trained_model" if averaged else "model"], what="model", path=path)
     if critic is not None:
         load_state(critic, content["critic"], what="critic", path=path)
     if set(content["optimizers"]) != set(optimizers):
@@ -271,6 +298,9 @@ def restore_trainer(path: Path, archive: MotionArchive, *, device: str | torch.d
         sampler=torch.Generator(), state=saved_state, train_windows=train_windows,
         device=device, precision=precision, processes=processes,
     )
+    if averaged:
+        load_state(trainer.average.module, content["model"], what="averaged model", path=path)
+        trainer.average.n_averaged.fill_(content["average_count"])
     trainer.state.device, trainer.state.precision = device.type, precision
     rng = content["rng"] if processes.rank == 0 else content["rng"]["ranks"][processes.rank - 1]
     torch.set_rng_state(rng["torch"])
@@ -742,6 +772,7 @@ def _train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoc
                     f"{ {k: v for k, v in values.items() if not math.isfinite(v)} } are not "
                     f"finite. Nothing of this step was saved; {str(last)!r} holds the last good "
                     "state. Lower train.learning_rate or gradient_clip, then start again")
+            trainer.update_average()
             trainer.state.step += 1
             # Rank 0's clock in every process, so all agree on when the minutes run out.
             trainer.state.elapsed = broadcast_value(time.monotonic() - started, processes, device)
