@@ -74,15 +74,7 @@ def main() -> None:
     if any(not torch.allclose(torch.as_tensor(trainer.normalizer.to_arrays()[k]), v)
            for k, v in saved_stats.items()):
         raise SystemExit("the rebuilt normaliser differs from the checkpoint's")
-    averaged = "trained_model" in content  # a run with train.ema_decay
-    load_state(trainer.model, content["trained_model" if averaged else "model"], what="model",
-               path=args.checkpoint)
-    if trainer.average is not None:
-        if not averaged:
-            raise SystemExit("--set ema_decay needs a run that kept its weights' average")
-        load_state(trainer.average.module, content["model"], what="averaged model",
-                   path=args.checkpoint)
-        trainer.average.n_averaged.fill_(content["average_count"])
+    trainer.load_weights(content, args.checkpoint)
     load_state(trainer.critic, content["critic"], what="critic", path=args.checkpoint)
     for name, optimizer in trainer.optimizers.items():
         optimizer.load_state_dict(content["optimizers"][name])

@@ -130,6 +130,20 @@ class Trainer:
         if self.average is not None:
             self.average.update_parameters(self.model)
 
+    def load_weights(self, content: dict, path: Path | str) -> None:
+        """Load a checkpoint's weights: the trained ones into :attr:`model` (its
+        ``trained_model`` where the run kept an average, else its ``model``) and, with
+        ``train.ema_decay``, its ``model`` and ``average_count`` into :attr:`average`."""
+        averaged = "trained_model" in content
+        if self.average is not None and not averaged:
+            raise CheckpointError(f"{str(path)!r} holds no trained weights beside their average, "
+                                  "which a run with train.ema_decay needs to go on")
+        load_state(self.model, content["trained_model" if averaged else "model"], what="model",
+                   path=path)
+        if self.average is not None:
+            load_state(self.average.module, content["model"], what="averaged model", path=path)
+            self.average.n_averaged.fill_(content["average_count"])
+
     def local_rng(self) -> dict[str, torch.Tensor]:
         """This process's global random states: torch's CPU one, and CUDA's on a GPU."""
         states = {"torch": torch.get_rng_state()}
@@ -279,11 +293,6 @@ def restore_trainer(path: Path, archive: MotionArchive, *, device: str | torch.d
                               f"split of {archive.source!r} differs from it; resume with the "
                               "--data it started with")
     model, critic, optimizers = _networks(config, device)  # on the device before Adam's states load
-    averaged = config.train.ema_decay > 0
-    if averaged and "trained_model" not in content:
-        raise CheckpointError(f"{str(path)!r} is a run with train.ema_decay, but holds no "
-                              "trained weights beside their average: it cannot be resumed")
-    load_state(model, content["trained_model" if averaged else "model"], what="model", path=path)
     if critic is not None:
         load_state(critic, content["critic"], what="critic", path=path)
     if set(content["optimizers"]) != set(optimizers):
@@ -298,9 +307,7 @@ def restore_trainer(path: Path, archive: MotionArchive, *, device: str | torch.d
         sampler=torch.Generator(), state=saved_state, train_windows=train_windows,
         device=device, precision=precision, processes=processes,
     )
-    if averaged:
-        load_state(trainer.average.module, content["model"], what="averaged model", path=path)
-        trainer.average.n_averaged.fill_(content["average_count"])
+    trainer.load_weights(content, path)
     trainer.state.device, trainer.state.precision = device.type, precision
     rng = content["rng"] if processes.rank == 0 else content["rng"]["ranks"][processes.rank - 1]
     torch.set_rng_state(rng["torch"])
