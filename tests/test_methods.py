@@ -223,10 +223,17 @@ def test_demo_command_takes_a_config(tmp_path, capsys, monkeypatch) -> None:
     config = tmp_path / "row.toml"
     config.write_text('[train]\nvariant = "dmmgan"\nsimilarity_samples = 5\n')
     for argv, variant in ((["--config", str(config)], "dmmgan"), ([], "mmgan"),
-                          (["--config", str(config), "--variant", "hip-only"], "hip-only")):
+                          (["--config", str(config), "--variant", "hip-only"], "hip-only"),
+                          (["--variant", "dmmgan"], "dmmgan")):
         with pytest.raises(SystemExit):
             main(["demo", "--out", str(tmp_path / "demo"), *argv])
-        assert chosen.pop().train.variant == variant
+        train = chosen.pop().train
+        assert train.variant == variant
+        # Without a config the demo's own settings apply; a config's are its own.
+        demo = {"pose_prior_weight": 32.0, "floor_weight": 100.0, "ema_decay": 0.99}
+        default = {"pose_prior_weight": 8.0, "floor_weight": 0.0, "ema_decay": 0.0}
+        expected = default if "--config" in argv else demo
+        assert {key: getattr(train, key) for key in expected} == expected
     config.write_text("[train]\nsimilarity_sample = 5\n")  # a typo: an unknown key
     with pytest.raises(SystemExit):
         main(["demo", "--config", str(config), "--out", str(tmp_path / "demo")])

@@ -256,16 +256,26 @@ def _without_option(arguments: list[str], option: str) -> list[str]:
     return kept
 
 
+# The demo's training without --config: MMGAN (no similarity loss), with the row's pose and
+# floor priors at the row's weights and a moving average of its weights. In the demo's four
+# minutes on the synthetic data these made 3.4 to 5.1% of the poses at 2 s implausible against
+# 12.2 to 13.7% without them, and 34 to 37% of the bodies off the floor against 52 to 53%, for
+# 0.02 to 0.04 m of ADE and 0.4 to 1.0 of APD (three runs and two; docs/RESULTS.md, session 22).
+DEMO_TRAIN = {"variant": "mmgan", "pose_prior_weight": 32.0, "floor_weight": 100.0,
+              "ema_decay": 0.99}
+
+
 def _demo(args: argparse.Namespace) -> None:
-    """Train a small DMMGAN (by default its MMGAN variant), then evaluate it beside the
-    baselines on the test split."""
+    """Train a small DMMGAN (by default its MMGAN variant with :data:`DEMO_TRAIN`), then
+    evaluate it beside the baselines on the test split."""
     from dmmgan.baselines import make_baseline
     from dmmgan.config import RunConfig
     from dmmgan.evaluate import evaluate, format_table
     from dmmgan.predict import Predictor
     from dmmgan.train import train
 
-    config = RunConfig.load(args.config, variant=args.variant or (None if args.config else "mmgan"))
+    settings = {} if args.config else DEMO_TRAIN
+    config = RunConfig.load(args.config, **{**settings, "variant": args.variant or settings.get("variant")})
     archive = load_archive(args.data)
     protocol = get_protocol(dataset_for(archive.skeleton).protocol)
     out = Path(args.out)
@@ -507,9 +517,10 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--config", help="a TOML config (docs/MODEL.md), e.g. a benchmarks/configs row; "
                                        "its budget gives way to --minutes and --steps")
     demo.add_argument("--variant", choices=list(VARIANTS), default=None,
-                      help="mmgan (no similarity loss, the default without --config): in the demo's few "
-                           "minutes its futures are plausible bodies, DMMGAN's mostly not "
-                           "(docs/RESULTS.md); or dmmgan, hip-only; with --config, the config's unless given")
+                      help="mmgan (no similarity loss, the default without --config, with the pose "
+                           "and floor priors and averaged weights): in the demo's few minutes its "
+                           "futures are plausible bodies, DMMGAN's mostly not (docs/RESULTS.md); or "
+                           "dmmgan, hip-only; with --config, the config's unless given")
     demo.add_argument("--no-realism", action="store_true",
                       help="skip the pose realism metrics (which need the training split)")
     demo.set_defaults(run=_demo)
