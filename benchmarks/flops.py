@@ -38,28 +38,13 @@ import numpy as np
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from dmmgan.config import RunConfig
-from dmmgan.model import DMMGAN
 from dmmgan.predict import Predictor
-from dmmgan.protocols import get_protocol
-from dmmgan.representation import Normalizer
-from dmmgan.skeleton import H36M_17
 from dmmgan.synthetic import generate_synthetic_archive
+from latency import untrained_predictor
 
 TARGET_LATENCY_MS = 1.5  # issue 13: the exported model, batch 1, N = 10, 1 thread
 TARGET_WINDOWS_PER_S = 5000  # issue 13: batched, both cores
 BATCH = 256
-
-
-def untrained_predictor(config: str | None, protocol_name: str) -> Predictor:
-    """A predictor of ``config``'s model sizes with random weights and identity normalisation."""
-    protocol = get_protocol(protocol_name)
-    model = DMMGAN(RunConfig.load(config).resolved(protocol, H36M_17).model).eval()
-    pose_dim = (H36M_17.num_joints - 1) * 3
-    normalizer = Normalizer(pose_mean=np.zeros(pose_dim, np.float32),
-                            pose_std=np.ones(pose_dim, np.float32),
-                            hip_mean=np.zeros(3, np.float32), hip_std=np.ones(3, np.float32))
-    return Predictor(model=model, normalizer=normalizer, protocol=protocol, skeleton=H36M_17)
 
 
 def histories(predictor: Predictor, count: int) -> np.ndarray:
@@ -114,7 +99,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     cores = os.cpu_count() or 1
     predictor = (Predictor.from_checkpoint(args.checkpoint) if args.checkpoint
-                 else untrained_predictor(args.config, args.protocol))
+                 else untrained_predictor(args.protocol, args.config))
     observed = histories(predictor, BATCH)
     flops = counted_flops(predictor, observed[:16])
     per_window = flops["per_window"]

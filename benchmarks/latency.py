@@ -170,8 +170,9 @@ class Worker:
             print(json.dumps(times), flush=True)
 
 
-def untrained_predictor(protocol_name: str):
-    """A predictor of the default sizes with random weights and identity normalisation."""
+def untrained_predictor(protocol_name: str, config: str | None = None):
+    """A predictor of the sizes of TOML file ``config`` (default: the default ``ModelConfig``)
+    with random weights and identity normalisation."""
     from dmmgan.config import RunConfig
     from dmmgan.model import DMMGAN
     from dmmgan.predict import Predictor
@@ -181,7 +182,7 @@ def untrained_predictor(protocol_name: str):
 
     protocol = get_protocol(protocol_name)
     skeleton = HUMANEVA_15 if protocol_name == "humaneva" else H36M_17
-    model = DMMGAN(RunConfig().resolved(protocol, skeleton).model).eval()
+    model = DMMGAN(RunConfig.load(config).resolved(protocol, skeleton).model).eval()
     pose_dim = (skeleton.num_joints - 1) * 3
     normalizer = Normalizer(pose_mean=np.zeros(pose_dim, np.float32),
                             pose_std=np.ones(pose_dim, np.float32),
