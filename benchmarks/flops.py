@@ -31,8 +31,6 @@ import json
 import os
 import platform
 import statistics
-import time
-from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -40,7 +38,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from dmmgan.predict import Predictor
 from dmmgan.synthetic import generate_synthetic_archive
-from latency import untrained_predictor
+from latency import timed, untrained_predictor
 
 TARGET_LATENCY_MS = 1.5  # issue 13: the exported model, batch 1, N = 10, 1 thread
 TARGET_WINDOWS_PER_S = 5000  # issue 13: batched, both cores
@@ -71,22 +69,11 @@ def counted_flops(predictor: Predictor, observed: np.ndarray) -> dict:
     return {"per_window": total / len(observed), "by_module": modules}
 
 
-def seconds(call: Callable[[], object], repeats: int) -> list[float]:
-    """The wall time of each of ``repeats`` calls, after one to warm up."""
-    call()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        call()
-        times.append(time.perf_counter() - start)
-    return times
-
-
 def matrix_rate(threads: int, repeats: int) -> float:
     """FLOP/s of the fastest of ``repeats`` 2048 x 2048 float32 products at ``threads``."""
     torch.set_num_threads(threads)
     a, b = torch.randn(2048, 2048), torch.randn(2048, 2048)
-    return 2 * 2048 ** 3 / min(seconds(lambda: a @ b, repeats))
+    return 2 * 2048 ** 3 / min(timed(lambda: a @ b, repeats, warmup=1))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -104,10 +91,10 @@ def main(argv: list[str] | None = None) -> None:
     flops = counted_flops(predictor, observed[:16])
     per_window = flops["per_window"]
     rates = {"1_thread": matrix_rate(1, args.repeats), f"{cores}_threads": matrix_rate(cores, args.repeats)}
-    one = statistics.median(seconds(lambda: predictor.predict_numpy(observed[:1], num_threads=1),
-                                    10 * args.repeats))
-    many = statistics.median(seconds(lambda: predictor.predict_numpy(observed, num_threads=cores),
-                                     args.repeats))
+    one = statistics.median(timed(lambda: predictor.predict_numpy(observed[:1], num_threads=1),
+                                  10 * args.repeats, warmup=1))
+    many = statistics.median(timed(lambda: predictor.predict_numpy(observed, num_threads=cores),
+                                   args.repeats, warmup=1))
     giga = 1e9
     report = {
         "model": args.checkpoint or args.config or "default ModelConfig (untrained)",
