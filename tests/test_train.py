@@ -392,6 +392,34 @@ def test_pose_prior_costs_nothing_for_real_poses_and_pulls_broken_ones(synthetic
         assert prior.loss(broken - 0.5 * broken.grad / broken.grad.norm() * len(broken) ** 0.5 * 0.1) < loss
 
 
+def test_isolated_rows_are_the_bank_poses_with_no_neighbour_within_the_radius() -> None:
+    from dmmgan.pose_prior import isolated_rows
+
+    cluster = 1.0 + 0.01 * np.random.default_rng(0).standard_normal((50, 48))
+    lone = np.full((1, 48), 2.0)  # 0.99 * sqrt(48) = 6.9 from the cluster
+    bank = np.concatenate([cluster[:20], lone, cluster[20:]])
+    assert isolated_rows(bank, 1.0, chunk=16).tolist() == [False] * 20 + [True] + [False] * 30
+    assert not isolated_rows(bank, 10.0).any() and isolated_rows(bank, 1e-6).all()
+
+
+def test_the_prior_drops_lone_bank_poses_only_with_isolation(synthetic_archive):
+    from dmmgan.pose_prior import PosePrior, isolated_rows
+    from dmmgan.windows import make_windows
+
+    windows = make_windows(synthetic_archive, get_protocol("dmmgan"), "train")
+    whole = PosePrior.build(windows, size=2000)
+    kept = PosePrior.build(windows, size=2000, isolation=1.5)
+    assert kept.margin == whole.margin
+    lone = isolated_rows(whole.bank.numpy(), 1.5 * whole.margin)
+    torch.testing.assert_close(kept.bank, whole.bank[torch.from_numpy(~lone)])
+    # Why: a far-off pose in the bank is free for a sample that sits on it.
+    far = whole.bank[:1] + 3.0
+    planted = PosePrior(bank=torch.cat([whole.bank, far]), margin=whole.margin,
+                        left_hip=whole.left_hip, right_hip=whole.right_hip)
+    assert isolated_rows(planted.bank.numpy(), 1.5 * planted.margin)[-1]
+    assert planted.loss(far).item() == 0.0 and whole.loss(far).item() > 1.0
+
+
 def test_nearest_rows_finds_the_same_rows_as_cdist() -> None:
     from dmmgan.pose_prior import nearest_rows
 

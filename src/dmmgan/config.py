@@ -166,6 +166,10 @@ class TrainConfig:
     # spread of real poses pay the squared excess (metres), times pose_prior_weight.
     pose_prior_weight: float = 8.0
     pose_prior_poses: int = 10_000
+    # > 0: bank poses farther than this many margins from every other bank pose are dropped
+    # from the prior (PosePrior.build): a lone pose lets a sample sit on it in every window at
+    # no cost. 1.5 margins is about the realism metric's cut on Human3.6M. 0: the whole bank.
+    pose_prior_isolation: float = 0.0
     # Onset prior (losses.onset_loss): every sample's change of velocity at the first predicted
     # frame beyond the 95th percentile of the true futures' pays the squared excess (metres),
     # times onset_weight, so that no future leaps away from its history.
@@ -217,8 +221,8 @@ class TrainConfig:
                               f"{', '.join(HORIZONS)}")
         if self.pose_loss not in POSE_LOSSES:
             raise ConfigError(f"unknown pose_loss {self.pose_loss!r}; valid: {', '.join(POSE_LOSSES)}")
-        for name in ("multimodal_weight", "multimodal_threshold", "pose_prior_weight", "onset_weight",
-                     "floor_weight", "explorer_pull_weight"):
+        for name in ("multimodal_weight", "multimodal_threshold", "pose_prior_weight",
+                     "pose_prior_isolation", "onset_weight", "floor_weight", "explorer_pull_weight"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"train.{name} must be >= 0, got {getattr(self, name)}")
         for name in ("steps", "batch_size", "log_every", "validate_every", "checkpoint_every",

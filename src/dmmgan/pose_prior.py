@@ -9,7 +9,11 @@ from its nearest bank pose than ``margin`` is pulled towards it:
 ``L = mean over poses of relu(d_nearest - margin)^2``
 
 ``margin`` is the 95th percentile of the same distance for other training poses (held out of
-the bank), so real poses cost nothing and only outliers are penalised. It plays the role of
+the bank), so real poses cost nothing and only outliers are penalised. With ``isolation > 0``,
+bank poses farther than ``isolation * margin`` from every other bank pose are dropped: such a
+lone pose (a capture glitch, or a moment no one else takes) lets a generator park one sample on
+it in every window at no cost, which the realism metric, against another draw of the training
+poses, then counts implausible (docs/MODEL.md, session 23). It plays the role of
 GSPS's learned pose prior, without a network to train. The bank is drawn with another seed
 than the evaluation's reference, and from the training split only.
 """
@@ -53,13 +57,16 @@ class PosePrior:
     right_hip: int
 
     @classmethod
-    def build(cls, windows: WindowSet, *, size: int) -> "PosePrior":
-        """A bank of ``size`` random training poses and the margin from 2,000 others."""
+    def build(cls, windows: WindowSet, *, size: int, isolation: float = 0.0) -> "PosePrior":
+        """A bank of ``size`` random training poses, less those farther than ``isolation`` margins
+        from every other bank pose (none dropped when 0), and the margin from 2,000 others."""
         bank = realism_reference(windows, max_poses=size, seed=BANK_SEED)
         held_out = realism_reference(windows, max_poses=2000, seed=HELD_OUT_SEED)
         distances = nearest_distances(held_out, bank)
         # A held-out pose that is also in the bank (distance 0) says nothing about the spread.
         margin = float(np.percentile(distances[distances > 0], 95))
+        if isolation > 0:
+            bank = bank[~isolated_rows(bank, isolation * margin)]
         left, right = hip_joints(windows.skeleton)
         return cls(bank=torch.from_numpy(bank), margin=margin, left_hip=left - 1,
                    right_hip=right - 1)
@@ -77,6 +84,17 @@ class PosePrior:
             nearest = nearest_rows(canonical, self.bank)  # (M,)
         distance = torch.linalg.vector_norm(canonical - self.bank[nearest], dim=-1)
         return torch.relu(distance - self.margin).pow(2).mean()
+
+
+def isolated_rows(bank: np.ndarray, radius: float, *, chunk: int = 1024) -> np.ndarray:
+    """``(R,)`` True where a row of ``bank (R, P)`` has no other row within ``radius``."""
+    rows = torch.from_numpy(np.ascontiguousarray(bank, dtype=np.float32))
+    lone = []
+    for start in range(0, len(rows), chunk):
+        distance = torch.cdist(rows[start:start + chunk], rows)  # (chunk, R)
+        distance[torch.arange(len(distance)), torch.arange(start, start + len(distance))] = np.inf
+        lone.append(distance.amin(1) > radius)
+    return torch.cat(lone).numpy() if lone else np.zeros(0, bool)
 
 
 def nearest_rows(queries: Tensor, reference: Tensor, *, chunk: int = 64) -> Tensor:

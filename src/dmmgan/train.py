@@ -203,7 +203,8 @@ class Trainer:
                 size=cfg.multimodal_pool, threshold=cfg.multimodal_threshold,
                 count=cfg.multimodal_futures, seed=cfg.seed).to(self.device)
         if dmmgan and cfg.pose_prior_weight > 0:
-            self.prior = PosePrior.build(self.train_windows, size=cfg.pose_prior_poses).to(self.device)
+            self.prior = PosePrior.build(self.train_windows, size=cfg.pose_prior_poses,
+                                         isolation=cfg.pose_prior_isolation).to(self.device)
         self.onset_margin = (onset_margin(self.train_windows, seed=cfg.seed)
                              if dmmgan and cfg.onset_weight > 0 else None)
         self.floor_margin = (floor_margin(self.train_windows, seed=cfg.seed)
