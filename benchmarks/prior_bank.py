@@ -25,7 +25,7 @@ import torch
 from checkpoint_windows import checkpoint_parser, checkpoint_windows, training_reference
 from dmmgan import metrics
 from dmmgan.data import load_archive
-from dmmgan.pose_prior import PosePrior, isolated_rows
+from dmmgan.pose_prior import PosePrior, isolated_rows, nearest_other_distances
 from dmmgan.predict import Predictor
 from dmmgan.skeleton import hip_joints
 from dmmgan.windows import make_windows
@@ -53,7 +53,7 @@ def main() -> None:
         used = PosePrior.build(train, size=config.train.pose_prior_poses,
                                isolation=config.train.pose_prior_isolation)
         bank, margin = used.bank.numpy(), used.margin
-        others = torch.cdist(whole.bank, whole.bank).fill_diagonal_(float("inf")).amin(1).numpy()
+        others = nearest_other_distances(whole.bank.numpy())
         lone = bank[isolated_rows(bank, args.isolation * margin)]  # lone in the bank it used
         motion, t_obs = windows.gather(), windows.protocol.observed_frames
         predictor = Predictor.from_checkpoint(path)

@@ -393,12 +393,14 @@ def test_pose_prior_costs_nothing_for_real_poses_and_pulls_broken_ones(synthetic
 
 
 def test_isolated_rows_are_the_bank_poses_with_no_neighbour_within_the_radius() -> None:
-    from dmmgan.pose_prior import isolated_rows
+    from dmmgan.pose_prior import isolated_rows, nearest_other_distances
 
     cluster = 1.0 + 0.01 * np.random.default_rng(0).standard_normal((50, 48))
     lone = np.full((1, 48), 2.0)  # 0.99 * sqrt(48) = 6.9 from the cluster
     bank = np.concatenate([cluster[:20], lone, cluster[20:]])
-    assert isolated_rows(bank, 1.0, chunk=16).tolist() == [False] * 20 + [True] + [False] * 30
+    assert isolated_rows(bank, 1.0).tolist() == [False] * 20 + [True] + [False] * 30
+    pairs = np.linalg.norm(bank[:, None] - bank[None], axis=-1) + np.diag(np.full(len(bank), np.inf))
+    np.testing.assert_allclose(nearest_other_distances(bank, chunk=16), pairs.min(1), rtol=1e-4)
     assert not isolated_rows(bank, 10.0).any() and isolated_rows(bank, 1e-6).all()
 
 

@@ -86,15 +86,23 @@ class PosePrior:
         return torch.relu(distance - self.margin).pow(2).mean()
 
 
-def isolated_rows(bank: np.ndarray, radius: float, *, chunk: int = 1024) -> np.ndarray:
-    """``(R,)`` True where a row of ``bank (R, P)`` has no other row within ``radius``."""
-    rows = torch.from_numpy(np.ascontiguousarray(bank, dtype=np.float32))
-    lone = []
+def nearest_other_distances(bank: np.ndarray, *, chunk: int = 1024) -> np.ndarray:
+    """The distance ``(R,)`` from each row of ``bank (R, P)`` to its nearest other row (the rows
+    centred on their mean first, which keeps the float32 rounding small)."""
+    if len(bank) < 2:
+        return np.full(len(bank), np.inf, np.float32)
+    rows = torch.from_numpy(np.ascontiguousarray(bank - bank.mean(0), dtype=np.float32))
+    nearest = []
     for start in range(0, len(rows), chunk):
         distance = torch.cdist(rows[start:start + chunk], rows)  # (chunk, R)
         distance[torch.arange(len(distance)), torch.arange(start, start + len(distance))] = np.inf
-        lone.append(distance.amin(1) > radius)
-    return torch.cat(lone).numpy() if lone else np.zeros(0, bool)
+        nearest.append(distance.amin(1))
+    return torch.cat(nearest).numpy()
+
+
+def isolated_rows(bank: np.ndarray, radius: float) -> np.ndarray:
+    """``(R,)`` True where a row of ``bank (R, P)`` has no other row within ``radius``."""
+    return nearest_other_distances(bank) > radius
 
 
 def nearest_rows(queries: Tensor, reference: Tensor, *, chunk: int = 64) -> Tensor:
