@@ -145,6 +145,8 @@ def test_configs_reject_unknown_and_derived_keys(tmp_path):
             RunConfig.from_dict({"train": pull}).resolved(get_protocol("dmmgan"), H36M_17)
     with pytest.raises(ConfigError, match="explorer_pull_weight must be >= 0"):
         RunConfig.from_dict({"train": {"explorer_pull_weight": -1.0}})
+    with pytest.raises(ConfigError, match="pose_prior_isolation must be >= 0"):
+        RunConfig.from_dict({"train": {"pose_prior_isolation": -1.5}})
     distinct = RunConfig.from_dict({"train": {"multimodal_match": "distinct", "multimodal_futures": 10}})
     with pytest.raises(ConfigError, match="multimodal_futures must be at most 9 for N = 10"):
         distinct.resolved(get_protocol("dmmgan"), H36M_17)
