@@ -10,7 +10,7 @@ one too. For each checkpoint, this rebuilds the bank that its run trained with (
 nearest-other-pose distances (percentiles, and how many poses lie alone beyond 1, 1.5 and 2
 margins), then per sample, at the four future frames that the prior sees: the share of its
 poses beyond the margin, the share within the margin of a pose that is alone beyond
-``--isolation`` margins of the whole bank (a lone pose), how many distinct bank poses it uses
+``--isolation`` margins of every other pose of that bank (a lone pose), how many distinct bank poses it uses
 and the share of the commonest; and at the last frame its implausible share by the realism
 metric (``evaluate``'s reference and cut), for comparison.
 """
@@ -25,18 +25,10 @@ import torch
 from checkpoint_windows import checkpoint_parser, checkpoint_windows, training_reference
 from dmmgan import metrics
 from dmmgan.data import load_archive
-from dmmgan.pose_prior import PosePrior, isolated_rows, nearest_other_distances
+from dmmgan.pose_prior import PosePrior, isolated_rows, nearest_other_distances, nearest_rows
 from dmmgan.predict import Predictor
 from dmmgan.skeleton import hip_joints
 from dmmgan.windows import make_windows
-
-
-def nearest_bank_rows(canonical: np.ndarray, bank: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``canonical (M, D)`` poses -> the index ``(M,)`` of each one's nearest row of ``bank (R,
-    D)`` and the distance ``(M,)`` to it."""
-    distance = torch.cdist(torch.from_numpy(canonical.astype(np.float32)), torch.from_numpy(bank))
-    nearest = distance.min(1)
-    return nearest.indices.numpy(), nearest.values.numpy()
 
 
 def main() -> None:
@@ -70,8 +62,9 @@ def main() -> None:
         samples = []
         for n in range(canonical.shape[1]):
             poses = canonical[:, n].reshape(-1, canonical.shape[-1])
-            rows, distance = nearest_bank_rows(poses, bank)
-            near_lone = (nearest_bank_rows(poses, lone)[1] <= margin if len(lone)
+            rows = nearest_rows(torch.from_numpy(poses.astype(np.float32)), used.bank).numpy()
+            distance = np.linalg.norm(poses - bank[rows], axis=-1)
+            near_lone = (metrics.nearest_distances(poses, lone) <= margin if len(lone)
                          else np.zeros(len(poses), bool))
             counts = np.bincount(rows)
             last = metrics.nearest_distances(canonical[:, n, -1], reference)
