@@ -278,6 +278,25 @@ def test_multimodal_loss_matches_each_future_to_its_nearest_sample() -> None:
     assert none.item() == 0.0
 
 
+def test_reach_loss_charges_only_samples_beyond_the_margin_of_every_valid_future() -> None:
+    from dmmgan.losses import reach_distances, reach_loss
+
+    # One coordinate, two frames. Window 0: samples at 0, 1 and 5; futures at 0.5, 4 and 100
+    # (invalid). Window 1: no valid future.
+    pred = torch.tensor([0.0, 1.0, 5.0]).reshape(1, 3, 1, 1).repeat(2, 1, 2, 1).requires_grad_(True)  # (2, 3, T=2, D=1)
+    futures = torch.tensor([0.5, 4.0, 100.0]).reshape(1, 3, 1, 1).repeat(2, 1, 2, 1)  # (2, K=3, 2, 1)
+    valid = torch.tensor([[True, True, False], [False, False, False]])
+    torch.testing.assert_close(reach_distances(pred, futures, valid)[0], torch.tensor([0.5, 0.5, 1.0]))
+    # Margin 0.6: only sample 2 (1.0 from the future at 4) pays, 0.4 squared, over 3 samples.
+    loss = reach_loss(pred, futures, valid, margin=0.6)
+    torch.testing.assert_close(loss, torch.tensor(0.4 ** 2 / 3))
+    loss.backward()
+    assert pred.grad[0, 2].gt(0).all()  # a step down the gradient moves it towards 4
+    assert pred.grad[0, :2].eq(0).all() and pred.grad[1].eq(0).all()
+    assert reach_loss(pred, futures, valid, margin=1.0).item() == 0.0
+    assert reach_loss(pred, futures, torch.zeros_like(valid), margin=0.1).item() == 0.0
+
+
 def test_nearest_futures_pull_every_sample_to_its_nearest_valid_future() -> None:
     from dmmgan.losses import multimodal_loss, nearest_futures
 

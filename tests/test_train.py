@@ -145,6 +145,11 @@ def test_configs_reject_unknown_and_derived_keys(tmp_path):
             RunConfig.from_dict({"train": pull}).resolved(get_protocol("dmmgan"), H36M_17)
     with pytest.raises(ConfigError, match="explorer_pull_weight must be >= 0"):
         RunConfig.from_dict({"train": {"explorer_pull_weight": -1.0}})
+    with pytest.raises(ConfigError, match="reach_weight must be >= 0"):
+        RunConfig.from_dict({"train": {"reach_weight": -1.0}})
+    with pytest.raises(ConfigError, match="reach_weight .* needs multimodal_weight > 0"):
+        RunConfig.from_dict({"train": {"reach_weight": 8.0, "multimodal_weight": 0.0}}).resolved(
+            get_protocol("dmmgan"), H36M_17)
     with pytest.raises(ConfigError, match="pose_prior_isolation must be >= 0"):
         RunConfig.from_dict({"train": {"pose_prior_isolation": -1.5}})
     distinct = RunConfig.from_dict({"train": {"multimodal_match": "distinct", "multimodal_futures": 10}})
@@ -370,6 +375,40 @@ def test_floor_prior_in_a_step(synthetic_archive):
     assert batch["floor"].shape == (8,) and (batch["floor"] < -0.2).all()  # the floor is below the hip
     values = dmmgan_step(trainer, batch)
     assert np.isfinite(values["floor"]) and values["floor"] >= 0
+
+
+def test_reach_prior_in_a_step_spares_most_true_futures(synthetic_archive):
+    from dmmgan.losses import reach_distances
+    from dmmgan.representation import pose_vectors
+    from dmmgan.train import build_trainer, dmmgan_step, make_batch
+    from dmmgan.windows import make_windows
+
+    protocol = get_protocol("dmmgan")
+    windows = make_windows(synthetic_archive, protocol, "train")
+    config = RunConfig.from_dict({"train": {"batch_size": 8, "multimodal_pool": 2000, "reach_weight": 8.0}})
+    trainer = build_trainer(config, protocol, synthetic_archive, windows)
+    assert 0 < trainer.reach_margin < 2
+    values = dmmgan_step(trainer, make_batch(trainer, windows))
+    assert np.isfinite(values["reach"]) and values["reach"] >= 0
+    # The margin is the true futures' 95th percentile: other windows' true futures, against
+    # pseudo futures drawn as a step draws them, are beyond it about 5% of the time.
+    chosen = torch.from_numpy(np.random.default_rng(1).choice(len(windows), 400, replace=False))
+    motion = torch.from_numpy(windows.gather(chosen.numpy()))
+    motion = trainer.predictor.to_model_frame(motion, protocol.observed_frames - 1)[0]
+    poses = torch.from_numpy(pose_vectors(motion.numpy()))  # (400, T, P) metres
+    futures, valid = trainer.pool.neighbours(poses[:, protocol.observed_frames - 1], chosen,
+                                             torch.Generator().manual_seed(1))
+    stats = {k: torch.from_numpy(v) for k, v in trainer.normalizer.to_arrays().items()}
+    distance = reach_distances(poses[:, None, protocol.observed_frames:],
+                               futures * stats["pose_std"] + stats["pose_mean"], valid)[:, 0]
+    has = valid.any(dim=1)
+    assert has.sum() > 100
+    assert 0.005 < (distance[has] > trainer.reach_margin).float().mean() < 0.15
+    trainer.config.train.reach_weight = 0.0
+    assert "reach" in dmmgan_step(trainer, make_batch(trainer, windows))  # the margin is built once
+    off = build_trainer(RunConfig.from_dict({"train": {"batch_size": 8, "multimodal_pool": 2000}}),
+                        protocol, synthetic_archive, windows)
+    assert off.reach_margin is None and "reach" not in dmmgan_step(off, make_batch(off, windows))
 
 
 def test_pose_prior_costs_nothing_for_real_poses_and_pulls_broken_ones(synthetic_archive):

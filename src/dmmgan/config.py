@@ -161,6 +161,14 @@ class TrainConfig:
     # nearest and leaves the others to the similarity push alone. It needs multimodal_weight
     # > 0 (the pool) and similarity_samples. 0: off.
     explorer_pull_weight: float = 0.0
+    # reach_weight > 0: every sample farther from its nearest pseudo future (the mean over the
+    # future frames of the L2 norm of the pose vector's difference, metres) than the 95th
+    # percentile of that distance for the true training futures (Trainer.reach_margin) pays
+    # the squared excess, times this weight: a future need not be one that a similar history
+    # led to, but it may not go where none of them could reach. Free for the likely samples,
+    # it holds the explorers to continuations of their own history instead of one far pose
+    # whatever the history (session 24). It needs multimodal_weight > 0 (the pool). 0: off.
+    reach_weight: float = 0.0
     # Pose prior (dmmgan.pose_prior): generated poses at four evenly spaced future frames
     # farther from their nearest pose of a bank of pose_prior_poses training poses than the
     # spread of real poses pay the squared excess (metres), times pose_prior_weight.
@@ -222,7 +230,8 @@ class TrainConfig:
         if self.pose_loss not in POSE_LOSSES:
             raise ConfigError(f"unknown pose_loss {self.pose_loss!r}; valid: {', '.join(POSE_LOSSES)}")
         for name in ("multimodal_weight", "multimodal_threshold", "pose_prior_weight",
-                     "pose_prior_isolation", "onset_weight", "floor_weight", "explorer_pull_weight"):
+                     "pose_prior_isolation", "onset_weight", "floor_weight", "explorer_pull_weight",
+                     "reach_weight"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"train.{name} must be >= 0, got {getattr(self, name)}")
         for name in ("steps", "batch_size", "log_every", "validate_every", "checkpoint_every",
@@ -322,6 +331,9 @@ class RunConfig:
                 train.multimodal_weight == 0 or not train.similarity_samples):
             raise ConfigError("explorer_pull_weight pulls the explorers to the multimodal pseudo "
                               "futures: it needs multimodal_weight > 0 and similarity_samples")
+        if train.method == "dmmgan" and train.reach_weight > 0 and train.multimodal_weight == 0:
+            raise ConfigError("reach_weight measures each sample's distance to the multimodal "
+                              "pseudo futures: it needs multimodal_weight > 0")
         if train.augment_mirror and not skeleton.symmetry:
             raise ConfigError(f"augment_mirror swaps left and right joints, and skeleton "
                               f"{skeleton.name!r} has no left/right pairs")

@@ -116,6 +116,34 @@ def multimodal_loss(pred: Tensor, futures: Tensor, valid: Tensor, *, match: Tens
     return (per_future * valid).sum() / count
 
 
+def reach_distances(pred: Tensor, futures: Tensor, valid: Tensor) -> Tensor:
+    """Each sample's distance to its nearest valid future: the mean over frames of the L2 norm
+    of the pose vector's difference (:func:`metric_distance` / T, the ADE's distance), with the
+    gradient of the chosen pair only. pred ``(B, N, T, D)``, futures ``(B, K, T, D)``, valid
+    ``(B, K)`` bool -> ``(B, N)``; a window without a valid future gets an arbitrary finite
+    distance (mask it out)."""
+    distance = pairwise_metric_distance(pred, futures) / pred.shape[2]  # (B, K, N)
+    nearest = nearest_futures(distance.detach(), valid)  # (B, N)
+    return distance.gather(1, nearest[:, None]).squeeze(1)
+
+
+def reach_loss(pred: Tensor, futures: Tensor, valid: Tensor, *, margin: float,
+               count: Tensor | None = None) -> Tensor:
+    """The reach prior: each sample whose window has a valid future, farther than ``margin``
+    (metres) from its nearest one (:func:`reach_distances`), pays the squared excess; a sample
+    within reach of some future that a similar history led to costs nothing. The sum is
+    divided by ``count``, by default the number of such samples (at least 1; a distributed
+    run passes the processes' mean, as :func:`multimodal_loss`).
+
+    pred ``(B, N, T, D)`` and futures ``(B, K, T, D)`` metres, valid ``(B, K)`` bool -> scalar.
+    """
+    has = valid.any(dim=1, keepdim=True).expand(-1, pred.shape[1])  # (B, N)
+    excess = torch.relu(reach_distances(pred, futures, valid) - margin).pow(2)
+    if count is None:
+        count = has.sum().clamp_min(1)
+    return (excess * has).sum() / count
+
+
 def nearest_matches(distance: Tensor, allowed: Tensor | None = None) -> Tensor:
     """Each future's nearest sample (DLow's and GSPS's rule; several futures may share one),
     among the samples where ``allowed (N,)`` bool (all when ``None``):

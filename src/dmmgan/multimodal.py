@@ -69,8 +69,15 @@ class MultimodalPool:
 
         Returns ``futures (B, count, T_pred, P)`` (normalised) and ``valid (B, count)`` bool.
         """
+        return self.neighbours_of(last_pose, self.window_sequence[window], generator, scores=scores)
+
+    def neighbours_of(self, last_pose: Tensor, sequence: Tensor,
+                      generator: torch.Generator | None = None, *, scores: Tensor | None = None
+                      ) -> tuple[Tensor, Tensor]:
+        """:meth:`neighbours` of windows given by their sequences ``(B,)`` long instead of
+        their indices in the split (the pool's own rows, for instance)."""
         close = torch.cdist(last_pose, self.last_pose) < self.threshold  # (B, R)
-        close &= self.window_sequence[window][:, None] != self.sequence[None]
+        close &= sequence[:, None] != self.sequence[None]
         # A random order among the close ones: random scores, -1 for the others.
         if scores is None:
             scores = torch.rand(close.shape, generator=generator)

@@ -195,13 +195,16 @@ class Trainer:
         # DMMGAN's pseudo ground truth and pose prior, derived from the data and the seed (not
         # saved: a resumed run rebuilds them identically).
         dmmgan = cfg.method == "dmmgan"
-        self.pool = self.prior = None
+        self.pool = self.prior = self.reach_margin = None
         if dmmgan and cfg.multimodal_weight > 0:
             self.pool = MultimodalPool.build(
                 self.train_windows, lambda motion, last: encode_history(motion, statistics, last),
                 frame=lambda motion, last: self.predictor.to_model_frame(motion, last)[0],
                 size=cfg.multimodal_pool, threshold=cfg.multimodal_threshold,
-                count=cfg.multimodal_futures, seed=cfg.seed).to(self.device)
+                count=cfg.multimodal_futures, seed=cfg.seed)
+            if cfg.reach_weight > 0:
+                self.reach_margin = reach_margin(self.pool, statistics, seed=cfg.seed)
+            self.pool = self.pool.to(self.device)
         if dmmgan and cfg.pose_prior_weight > 0:
             self.prior = PosePrior.build(self.train_windows, size=cfg.pose_prior_poses,
                                          isolation=cfg.pose_prior_isolation).to(self.device)
@@ -462,10 +465,16 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
             last_pose = batch["observed_pose"][:, -1] * stats["pose_std"] + stats["pose_mean"]  # (B, P)
             futures, valid = trainer.pool.neighbours(
                 last_pose, batch["window"], scores=_uniform(trainer, len(trainer.pool.last_pose)))
+            targets = futures * stats["pose_std"] + stats["pose_mean"]  # (B, K, T, P) metres
             with torch.no_grad():
-                distance = losses.pairwise_metric_distance(
-                    metres, futures * stats["pose_std"] + stats["pose_mean"])  # (B, K, N)
+                distance = losses.pairwise_metric_distance(metres, targets)  # (B, K, N)
                 match = multimodal_matches(trainer, distance, valid, best)  # (B, K * pulls)
+            if trainer.reach_margin is not None:
+                reach_count = (mean_count(valid.any(dim=1).sum() * metres.shape[1], trainer.processes)
+                               if trainer.processes.distributed else None)
+                terms["reach"] = losses.reach_loss(metres, targets, valid,
+                                                   margin=trainer.reach_margin, count=reach_count)
+                factors["reach"] = cfg.reach_weight
             if cfg.explorer_pull_weight > 0:
                 # Every explorer of a window with a pseudo future, pulled to its nearest one.
                 explorers = torch.nonzero(explorer_samples(trainer, pose.device)).squeeze(1)  # (E,)
@@ -544,6 +553,21 @@ def onset_margin(windows: WindowSet, *, seed: int, size: int = 20_000) -> float:
     poses = torch.from_numpy(pose_vectors(windows.gather(np.sort(chosen))[:, t_obs - 2:t_obs + 1]))
     change = losses.onset_accelerations(poses[:, 2], poses[:, 1], poses[:, 0])
     return float(np.percentile(change.numpy(), 95))
+
+
+def reach_margin(pool: MultimodalPool, statistics: dict[str, torch.Tensor], *, seed: int,
+                 size: int = 2_000) -> float:
+    """The 95th percentile of the true futures' distance to their nearest pseudo future
+    (:func:`dmmgan.losses.reach_distances`, metres): ``size`` random windows of the pool, each
+    against pseudo futures drawn as a step draws them (up to ``count`` of other sequences),
+    those with none left out."""
+    generator = torch.Generator().manual_seed(seed)
+    rows = torch.randperm(len(pool.last_pose), generator=generator)[:size]
+    futures, valid = pool.neighbours_of(pool.last_pose[rows], pool.sequence[rows], generator)
+    std, mean = statistics["pose_std"], statistics["pose_mean"]
+    distance = losses.reach_distances(pool.future[rows][:, None] * std + mean, futures * std + mean,
+                                      valid)[:, 0]  # (size,)
+    return float(np.percentile(distance[valid.any(dim=1)].numpy(), 95))
 
 
 def multimodal_matches(trainer: Trainer, distance: torch.Tensor, valid: torch.Tensor,
