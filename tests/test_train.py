@@ -145,6 +145,8 @@ def test_configs_reject_unknown_and_derived_keys(tmp_path):
             RunConfig.from_dict({"train": pull}).resolved(get_protocol("dmmgan"), H36M_17)
     with pytest.raises(ConfigError, match="explorer_pull_weight must be >= 0"):
         RunConfig.from_dict({"train": {"explorer_pull_weight": -1.0}})
+    with pytest.raises(ConfigError, match="endpoint_weight must be >= 0"):
+        RunConfig.from_dict({"train": {"endpoint_weight": -0.5}})
     with pytest.raises(ConfigError, match="reach_weight must be >= 0"):
         RunConfig.from_dict({"train": {"reach_weight": -1.0}})
     with pytest.raises(ConfigError, match="reach_weight .* needs multimodal_weight > 0"):
@@ -375,6 +377,28 @@ def test_floor_prior_in_a_step(synthetic_archive):
     assert batch["floor"].shape == (8,) and (batch["floor"] < -0.2).all()  # the floor is below the hip
     values = dmmgan_step(trainer, batch)
     assert np.isfinite(values["floor"]) and values["floor"] >= 0
+
+
+def test_endpoint_term_trains_the_sample_nearest_at_the_last_frame(synthetic_archive):
+    from dmmgan import losses
+    from dmmgan.train import build_trainer, dmmgan_step, make_batch
+    from dmmgan.windows import make_windows
+
+    protocol = get_protocol("dmmgan")
+    windows = make_windows(synthetic_archive, protocol, "train")
+    config = RunConfig.from_dict({"train": {"batch_size": 8, "multimodal_pool": 2000, "endpoint_weight": 1.0}})
+    trainer = build_trainer(config, protocol, synthetic_archive, windows)
+    values = dmmgan_step(trainer, make_batch(trainer, windows))
+    assert np.isfinite(values["endpoint"]) and values["endpoint"] > 0
+    off = build_trainer(RunConfig.from_dict({"train": {"batch_size": 8, "multimodal_pool": 2000}}),
+                        protocol, synthetic_archive, windows)
+    assert "endpoint" not in dmmgan_step(off, make_batch(off, windows))
+    # The FDE's choice and the ADE's differ where a sample ends nearest but strays on the way.
+    truth = torch.zeros(2, 3, 2)  # (B, T=3, D=2)
+    samples = torch.tensor([[0.1, 0.1, 0.1], [0.0, 2.0, 0.0], [0.3, 0.3, 0.05]])[None, :, :, None]
+    samples = torch.cat([samples, -samples.flip(1)]).expand(-1, -1, -1, 2)  # (2, N=3, 3, 2)
+    assert losses.metric_distance(samples, truth[:, None]).argmin(1).tolist() == [0, 2]
+    assert losses.final_sample_index(samples, truth).tolist() == [1, 1]
 
 
 def test_reach_prior_in_a_step_spares_most_true_futures(synthetic_archive):

@@ -80,6 +80,10 @@ class TrainConfig:
     ema_decay: float = 0.0
     # Loss weights. The best-of-N MSE (normalised units) is the main signal; the others shape it.
     best_weight: float = 1.0
+    # > 0: the best-of-N MSE once more, times this weight, for the sample whose last frame is
+    # nearest the truth's (the FDE's choice, which may differ from Gamma, the ADE's), so that
+    # the samples also learn to cover the endpoints (session 24). 0: off (the paper).
+    endpoint_weight: float = 0.0
     hip_weight: float = 1.0
     teacher_forcing_weight: float = 0.5
     # Chance that a step of the teacher-forced roll-out of the best sample gets the ground truth.
@@ -231,7 +235,7 @@ class TrainConfig:
             raise ConfigError(f"unknown pose_loss {self.pose_loss!r}; valid: {', '.join(POSE_LOSSES)}")
         for name in ("multimodal_weight", "multimodal_threshold", "pose_prior_weight",
                      "pose_prior_isolation", "onset_weight", "floor_weight", "explorer_pull_weight",
-                     "reach_weight"):
+                     "reach_weight", "endpoint_weight"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"train.{name} must be >= 0, got {getattr(self, name)}")
         for name in ("steps", "batch_size", "log_every", "validate_every", "checkpoint_every",

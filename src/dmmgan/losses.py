@@ -60,6 +60,14 @@ def best_sample_index(pred: Tensor, target: Tensor) -> Tensor:
         return pose_distance_per_sample(pred, target).argmin(dim=1)
 
 
+def final_sample_index(pred: Tensor, target: Tensor) -> Tensor:
+    """The FDE's choice: each window's sample nearest the truth at the last frame (the L2 norm
+    of the pose vector), no gradient. pred ``(B, N, T, D)``, target ``(B, T, D)`` -> ``(B,)``
+    long."""
+    with torch.no_grad():
+        return torch.linalg.vector_norm(pred[:, :, -1] - target[:, None, -1], dim=-1).argmin(dim=1)
+
+
 def weighted_mse(pred: Tensor, target: Tensor, weights: Tensor | None = None) -> Tensor:
     """``mean (w_k (pred - target)^2)`` over all elements, with per-feature weights
     ``weights (D,)`` on the last axis, or per frame and feature ``(T, D)`` on the last two

@@ -461,6 +461,10 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
         }
         factors = {"best": cfg.best_weight, "hip": cfg.hip_weight, "teacher": cfg.teacher_forcing_weight,
                    "bone": cfg.bone_weight, "adversarial": cfg.adversarial_weight}
+        if cfg.endpoint_weight > 0:
+            last = losses.final_sample_index(metres, true_metres)  # (B,)
+            terms["endpoint"] = losses.best_of_n_loss(pose, batch["future_pose"], last, weights)
+            factors["endpoint"] = cfg.endpoint_weight
         if trainer.pool is not None:
             last_pose = batch["observed_pose"][:, -1] * stats["pose_std"] + stats["pose_mean"]  # (B, P)
             futures, valid = trainer.pool.neighbours(
