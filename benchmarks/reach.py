@@ -50,16 +50,15 @@ def main() -> None:
             [predictor.predict_numpy(motion[begin:begin + 256, :t_obs].numpy())
              for begin in range(0, len(motion), 256)]))  # (W, N, T_pred, J, 3)
 
-        def future_poses(whole: torch.Tensor) -> torch.Tensor:
-            """``(W, T, J, 3)`` global -> ``(W, T_pred, P)`` metres, in the model's frame."""
+        def model_poses(whole: torch.Tensor) -> torch.Tensor:
+            """``(W, T, J, 3)`` global -> ``(W, T, P)`` metres, in the model's frame."""
             turned = predictor.to_model_frame(whole, t_obs - 1)[0]
-            return torch.from_numpy(pose_vectors(turned.numpy())).float()[:, t_obs:]
+            return torch.from_numpy(pose_vectors(turned.numpy())).float()
 
-        truth = future_poses(motion)  # (W, T_pred, P)
-        samples = torch.stack([future_poses(torch.cat([motion[:, :t_obs], predicted[:, n]], 1))
+        observed_and_truth = model_poses(motion)  # (W, T, P)
+        truth, last = observed_and_truth[:, t_obs:], observed_and_truth[:, t_obs - 1]
+        samples = torch.stack([model_poses(torch.cat([motion[:, :t_obs], predicted[:, n]], 1))[:, t_obs:]
                                for n in range(predicted.shape[1])], 1)  # (W, N, T_pred, P)
-        last = torch.from_numpy(pose_vectors(
-            predictor.to_model_frame(motion, t_obs - 1)[0][:, t_obs - 1].numpy())).float()  # (W, P)
         stats = {key: torch.from_numpy(value) for key, value in trainer.normalizer.to_arrays().items()}
         # Another split's windows share no sequence with the pool's: -1 excludes none.
         futures, valid = trainer.pool.neighbours_of(
