@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import os
 import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +21,7 @@ from dmmgan.config import ConfigError, RunConfig
 from dmmgan.predict import Predictor
 from dmmgan.protocols import get_protocol
 from dmmgan.skeleton import H36M_17, HUMANEVA_15
-from dmmgan.train import train
+from dmmgan.train import may_be_best, train, worst_implausible
 
 def _train_cli(out: Path, config: Path | None, steps: int, *extra: str) -> subprocess.Popen:
     command = [sys.executable, "-m", "dmmgan.cli", "train", "--data", "synthetic", "--out", str(out),
@@ -578,6 +581,55 @@ def test_the_moving_average_of_the_weights_predicts_and_resumes(tmp_path, tiny_c
     with pytest.raises(CheckpointError, match="holds no trained weights"):
         train(None, archive=synthetic_archive, protocol=get_protocol("dmmgan"), out=tmp_path / "lost",
               steps=3, resume=True, progress=False)
+
+
+def test_model_choice_passes_over_steps_with_an_implausible_sample() -> None:
+    report = {"implausible_per_sample@2s": [0.0, 0.02, 0.2]}
+    assert worst_implausible(report) == 0.2
+    assert may_be_best(report, 0.0)  # off: every step may be chosen
+    assert may_be_best(report, 0.25) and may_be_best(report, 0.2)
+    assert not may_be_best(report, 0.05)  # one sample folds in 20% of the windows
+    with pytest.raises(ValueError, match="implausible_per_sample@2s"):
+        may_be_best({"metrics": {}}, 0.05)
+
+
+@pytest.mark.parametrize("bound", [1.0, 1e-6])
+def test_best_pt_is_the_best_step_whose_samples_are_all_plausible(tmp_path, tiny_config_path,
+                                                                   synthetic_archive, bound):
+    config = RunConfig.from_file(tiny_config_path)
+    config.train.validate_every, config.train.select_implausible = 1, bound
+    out = tmp_path / "run"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        train(config, archive=synthetic_archive, protocol=get_protocol("dmmgan"), out=out,
+              steps=3, progress=False)
+    logged = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    checks = [row for row in logged if "val/ade" in row]
+    assert [row["step"] for row in checks] == [1, 2, 3]
+    for row in checks:
+        assert 0 <= row["val/implausible@2s"] <= row["val/implausible_worst@2s"] <= 1
+    allowed = [row for row in checks if row["val/implausible_worst@2s"] <= bound]
+    best_step = load_checkpoint(out / "best.pt")["state"]["step"]
+    if allowed:
+        score = lambda row: sum(row[f"val/{k}"] for k in ("ade", "fde", "ade_hip", "fde_hip"))
+        assert best_step == min(allowed, key=score)["step"]
+    else:  # no step qualified: the last one, and a warning that says so
+        assert best_step == 3
+        assert any("select_implausible" in str(w.message) for w in caught)
+    if bound == 1.0:
+        assert len(allowed) == 3
+    else:  # an untrained model's samples are not all plausible in every window
+        assert not allowed
+
+
+def test_model_choice_by_realism_needs_a_protocol_that_reaches_2_s(tmp_path, tiny_config_path,
+                                                                  synthetic_archive):
+    config = RunConfig.from_file(tiny_config_path)
+    config.train.select_implausible = 0.05
+    short = dataclasses.replace(get_protocol("dmmgan"), predicted_frames=10)  # 1 s
+    with pytest.raises(ValueError, match="predicts 2 s"):
+        train(config, archive=synthetic_archive, protocol=short, out=tmp_path / "run",
+              steps=1, progress=False)
 
 
 def test_a_checkpoint_with_damaged_bytes_is_refused(tmp_path, tiny_checkpoint):

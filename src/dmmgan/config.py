@@ -200,6 +200,12 @@ class TrainConfig:
     augment_mirror: bool = False
     log_every: int = 50
     validate_every: int = 500
+    # Model choice. 0: best.pt is the validation step of lowest pose and hip ADE + FDE. In
+    # (0, 1]: only among the steps at which no sample is implausible in more than this share of
+    # the validation windows at 2 s (the pose realism metric, against the training poses), so
+    # that a step whose one explorer has folded is never chosen (session 25); if no step
+    # qualifies, best.pt is the last step's, and the log says so.
+    select_implausible: float = 0.0
     checkpoint_every: int = 250
     num_threads: int = 0  # 0: torch's default
 
@@ -242,6 +248,8 @@ class TrainConfig:
                      "critic_samples", "multimodal_futures", "multimodal_pool", "pose_prior_poses"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"train.{name} must be >= 1, got {getattr(self, name)}")
+        if not 0 <= self.select_implausible <= 1:
+            raise ConfigError(f"train.select_implausible must be in [0, 1], got {self.select_implausible}")
         if not 0 <= self.ema_decay < 1:
             raise ConfigError(f"train.ema_decay must be in [0, 1), got {self.ema_decay}")
         if not 0 <= self.penalty_samples <= self.critic_samples:

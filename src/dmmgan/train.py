@@ -15,7 +15,8 @@ A run folder holds:
 - ``config.toml``: the resolved config;
 - ``metrics.jsonl``: one JSON object per logged step and per validation;
 - ``last.pt``: the latest checkpoint (every ``checkpoint_every`` steps, for ``--resume``);
-- ``best.pt``: the checkpoint with the best validation score (pose and hip ADE + FDE).
+- ``best.pt``: the checkpoint with the best validation score (pose and hip ADE + FDE), among
+  the steps whose every sample is plausible enough where ``train.select_implausible`` is set;
 
 A run killed at any moment resumes from ``last.pt`` and loses at most the steps since it; all
 random states are restored, so the resumed run continues exactly as if never stopped.
@@ -36,6 +37,7 @@ import os
 import time
 import warnings
 from collections.abc import Callable
+from typing import Any
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -53,7 +55,7 @@ from dmmgan.data import MotionArchive
 from dmmgan.devices import autocast, check_precision, resolve_device
 from dmmgan.distributed import (Processes, average_gradients, average_values, barrier,
                                 broadcast_modules, broadcast_value, gather, mean_count)
-from dmmgan.evaluate import evaluate
+from dmmgan.evaluate import evaluate, realism_frames, realism_reference
 from dmmgan.methods import build_model
 from dmmgan.metrics import floor_cut, floor_height, floor_offsets
 from dmmgan.model import Critic
@@ -692,16 +694,37 @@ def first_scored_step(trainer: Trainer) -> int:
     return vae_steps(trainer) if trainer.config.train.method == "dlow" else 0
 
 
-def validate(trainer: Trainer, windows: WindowSet) -> dict[str, float]:
+def validate(trainer: Trainer, windows: WindowSet,
+             reference: np.ndarray | None = None) -> dict[str, Any]:
+    """The :func:`~dmmgan.evaluate.evaluate` report of the predicting model on ``windows``,
+    with the pose realism metrics against ``reference (R, D)`` (canonical training poses,
+    :func:`~dmmgan.evaluate.realism_reference`) where one is given."""
     trainer.model.eval()
-    report = evaluate(trainer.predictor.predict_numpy, windows, progress=False)
+    report = evaluate(trainer.predictor.predict_numpy, windows, progress=False,
+                      realism_reference=reference)
     trainer.model.train()
-    return report["metrics"]
+    return report
 
 
 def validation_score(metrics: dict[str, float]) -> float:
     """Lower is better: pose and hip ADE + FDE on the validation split."""
     return metrics["ade"] + metrics["fde"] + metrics["ade_hip"] + metrics["fde_hip"]
+
+
+def worst_implausible(report: dict[str, Any]) -> float:
+    """The largest share of the windows in which one sample is implausible at 2 s: the least
+    plausible sample's ``implausible_per_sample@2s`` of an :func:`~dmmgan.evaluate.evaluate`
+    report with pose realism."""
+    if "implausible_per_sample@2s" not in report:
+        raise ValueError("the report has no implausible_per_sample@2s: evaluate with a "
+                         "realism_reference, on a protocol that predicts 2 s ahead")
+    return max(report["implausible_per_sample@2s"])
+
+
+def may_be_best(report: dict[str, Any], select_implausible: float) -> bool:
+    """Whether a validation step may become ``best.pt`` under ``train.select_implausible``:
+    always at 0; otherwise when no sample is implausible in more than that share of windows."""
+    return select_implausible == 0 or worst_implausible(report) <= select_implausible
 
 
 # What a run folder holds; a new run refuses a folder that holds any of them.
@@ -779,6 +802,14 @@ def _train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoc
     cfg.steps = cfg.steps if steps is None else steps
     cfg.minutes = cfg.minutes if minutes is None else minutes
     cfg.__post_init__()
+    # The training poses that the realism-aware model choice measures against (rank 0 validates).
+    reference = None
+    if cfg.select_implausible:
+        if 2.0 not in realism_frames(trainer.protocol):
+            raise ValueError(f"train.select_implausible needs a protocol that predicts 2 s "
+                             f"ahead; this one predicts {trainer.protocol.predicted_frames} "
+                             f"frames at {trainer.protocol.fps:g} fps")
+        reference = realism_reference(train_windows) if main else None
     if cfg.num_threads:
         torch.set_num_threads(cfg.num_threads)
     keep_freed_memory()
@@ -820,13 +851,17 @@ def _train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoc
                 bar.set_postfix({k: f"{v:.3f}" for k, v in list(values.items())[1:4]})
             finished = step >= cfg.steps or (cfg.minutes and trainer.state.elapsed >= 60 * cfg.minutes)
             if main and (step % cfg.validate_every == 0 or finished) and step > first_scored_step(trainer):
-                metrics = validate(trainer, val_windows)
+                report = validate(trainer, val_windows, reference)
+                metrics = report["metrics"]
                 score = validation_score(metrics)
+                realism = {} if reference is None else {
+                    "val/implausible@2s": round(metrics["implausible@2s"], 5),
+                    "val/implausible_worst@2s": round(worst_implausible(report), 5)}
                 log.write(json.dumps({"step": step, "elapsed": round(trainer.state.elapsed, 2),
                                       **{f"val/{k}": round(v, 5) for k, v in metrics.items()
-                                         if "@" not in k}}) + "\n")
+                                         if "@" not in k}, **realism}) + "\n")
                 log.flush()
-                if score < trainer.state.best_score:
+                if score < trainer.state.best_score and may_be_best(report, cfg.select_implausible):
                     trainer.state.best_score = score
                     save_checkpoint(best, trainer.payload(with_training_state=False))
             if step % cfg.checkpoint_every == 0 or finished:
@@ -836,6 +871,10 @@ def _train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoc
                                                           rng_states=rng_states))
             bar.update(1)
     if main and not best.exists():
+        if cfg.select_implausible:
+            warnings.warn(f"no validation step had every sample implausible in at most "
+                          f"train.select_implausible = {cfg.select_implausible} of the windows "
+                          f"at 2 s; {str(best)!r} is the last step's model")
         save_checkpoint(best, trainer.payload(with_training_state=False))
     barrier(processes)  # best.pt exists when any process returns
     return best
