@@ -44,7 +44,12 @@ row_reports() {  # session out: validation realism and groups; test, once, with 
 }
 
 mkdir -p "$runs/results"
-# Session 17 (issue 9): the row's config with 32 multimodal futures (v18a, the row; 55 minutes).
+# Session 25 (issue 9): v29a's recipe for 58 minutes, best.pt chosen only among the steps with
+# no sample implausible in more than 5% of the validation windows (v30a, the row; 59 minutes).
+train_both dmmgan h36m-dmmgan-v30a-2proc h36m-dmmgan-v30a-2proc
+row_reports s25 h36m-dmmgan-v30a-2proc
+# Session 17 (issue 9): the row's config with 32 multimodal futures (v18a, the row of sessions
+# 17 to 24; 55 minutes).
 train_both dmmgan h36m-dmmgan-v18a-2proc h36m-dmmgan-v18a-2proc
 row_reports s17 h36m-dmmgan-v18a-2proc
 # Session 16 (issue 9): v15a's config at the row's 6,000 steps (v16a, the row of session 16; 80
