@@ -872,7 +872,7 @@ def _train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoc
             bar.update(1)
     if main and not best.exists():
         if cfg.select_implausible:
-            warnings.warn(f"no validation step had every sample implausible in at most "
+            warnings.warn(f"at every validation step one sample was implausible in more than "
                           f"train.select_implausible = {cfg.select_implausible} of the windows "
                           f"at 2 s; {str(best)!r} is the last step's model")
         save_checkpoint(best, trainer.payload(with_training_state=False))
