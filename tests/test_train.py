@@ -404,6 +404,30 @@ def test_endpoint_term_trains_the_sample_nearest_at_the_last_frame(synthetic_arc
     assert losses.final_sample_index(samples, truth).tolist() == [1, 1]
 
 
+def test_hip_final_term_adds_the_fde_samples_hip_and_leaves_the_other_terms(synthetic_archive):
+    from dmmgan.train import build_trainer, dmmgan_step, make_batch
+    from dmmgan.windows import make_windows
+
+    protocol = get_protocol("dmmgan")
+    windows = make_windows(synthetic_archive, protocol, "train")
+    runs = {}
+    for weight in (0.0, 1e-9):
+        # Without dropout, whose masks would take other draws for the extra roll-out.
+        config = RunConfig.from_dict({"model": {"dropout": 0.0},
+                                      "train": {"batch_size": 8, "multimodal_pool": 2000,
+                                                "critic_samples": 2, "floor_weight": 1.0,
+                                                "hip_final_weight": weight}})
+        trainer = build_trainer(config, protocol, synthetic_archive, windows)
+        runs[weight] = dmmgan_step(trainer, make_batch(trainer, windows))
+    assert "hip_final" not in runs[0.0]
+    assert np.isfinite(runs[1e-9]["hip_final"]) and runs[1e-9]["hip_final"] > 0
+    # The extra roll-out leaves the critic's samples, the floor's and Gamma's hip as they were.
+    for name in ("critic", "penalty", "adversarial", "floor", "hip", "best"):
+        assert runs[1e-9][name] == pytest.approx(runs[0.0][name], rel=1e-4, abs=1e-6), name
+    with pytest.raises(ConfigError, match="hip_final_weight must be >= 0"):
+        RunConfig.from_dict({"train": {"hip_final_weight": -1.0}})
+
+
 def test_reach_prior_in_a_step_spares_most_true_futures(synthetic_archive):
     from dmmgan.losses import reach_distances
     from dmmgan.representation import pose_vectors

@@ -87,6 +87,10 @@ class TrainConfig:
     # the samples also learn to cover the endpoints (session 24). 0: off (the paper).
     endpoint_weight: float = 0.0
     hip_weight: float = 1.0
+    # > 0: the hip MSE once more, times this weight, for the FDE's sample (as endpoint_weight
+    # picks it), whose hip the metric's fde_hip scores; the hip loss above trains Gamma's hip and
+    # the hip given the true pose only (session 26). 0: off (the paper).
+    hip_final_weight: float = 0.0
     teacher_forcing_weight: float = 0.5
     # Chance that a step of the teacher-forced roll-out of the best sample gets the ground truth.
     teacher_forcing_ratio: float = 0.5
@@ -243,7 +247,7 @@ class TrainConfig:
             raise ConfigError(f"unknown pose_loss {self.pose_loss!r}; valid: {', '.join(POSE_LOSSES)}")
         for name in ("multimodal_weight", "multimodal_threshold", "pose_prior_weight",
                      "pose_prior_isolation", "onset_weight", "floor_weight", "explorer_pull_weight",
-                     "reach_weight", "endpoint_weight"):
+                     "reach_weight", "endpoint_weight", "hip_final_weight"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"train.{name} must be >= 0, got {getattr(self, name)}")
         for name in ("steps", "batch_size", "log_every", "validate_every", "checkpoint_every",

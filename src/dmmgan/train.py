@@ -399,8 +399,9 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
 
     with trainer.autocast():
         # The generator's pose samples, then hip trajectories for just the samples that the
-        # losses use (the best one, a few random ones for the critic, and the ground-truth
-        # pose): 2 + k instead of N + 1 roll-outs of the hip module.
+        # losses use (the best one, a few random ones for the critic, the FDE's sample under
+        # hip_final_weight, and the ground-truth pose): 2 + k (+ 1) instead of N + 1 roll-outs
+        # of the hip module.
         pose = model.pose_module(batch["observed_pose"]).float()  # (B, N, T, P)
         metres = pose * stats["pose_std"] + stats["pose_mean"]  # (B, N, T, P)
         true_joints = batch["future_joints"]  # (B, T, J, 3)
@@ -410,6 +411,7 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
                 best = losses.metric_distance(metres, true_metres[:, None]).argmin(dim=1)  # (B,)
             else:
                 best = losses.best_sample_index(metres.unflatten(-1, (-1, 3)), true_joints[:, :, 1:])
+            final = losses.final_sample_index(metres, true_metres)  # (B,) the FDE's choice
         # Per-feature weights of the pose MSE terms: metres (rescaled) or z-scores (None).
         variance = stats["pose_std"].pow(2)
         weights = variance / variance.mean() if cfg.pose_loss == "metric" else None  # (P,)
@@ -419,12 +421,18 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
             weights = frames if weights is None else frames * weights  # (T, P)
         rows = torch.arange(batch_size, device=pose.device)
         chosen = critic_choices(trainer)  # (B, k)
-        predicted = torch.cat([pose[rows, best][:, None], pose[rows[:, None], chosen]], 1)  # (B, 1 + k, T, P)
+        k = chosen.shape[1]
+        # Gamma, the critic's k, the FDE's sample where hip_final_weight asks for its hip (f = 1,
+        # else 0), and the true pose.
+        predicted = [pose[rows, best][:, None], pose[rows[:, None], chosen]]
+        if cfg.hip_final_weight > 0:
+            predicted.append(pose[rows, final][:, None])
+        predicted = torch.cat(predicted, 1)  # (B, 1 + k + f, T, P)
         if trainer.config.model.detach_pose_for_hip:
             predicted = predicted.detach()
         hip = model.predict_hip(batch["observed_hip"],
-                                torch.cat([predicted, batch["future_pose"][:, None]], 1)).float()  # (B, 2 + k, T, 3)
-        fake = torch.cat([pose[rows[:, None], chosen], hip[:, 1:-1]], -1).flatten(0, 1)  # (B * k, T, P + 3)
+                                torch.cat([predicted, batch["future_pose"][:, None]], 1)).float()  # (B, 2 + k + f, T, 3)
+        fake = torch.cat([pose[rows[:, None], chosen], hip[:, 1:1 + k]], -1).flatten(0, 1)  # (B * k, T, P + 3)
         observed_k = observed.repeat_interleave(cfg.critic_samples, 0)
 
         # Critic step (WGAN-GP). Each real future is scored once (the mean is that of k
@@ -464,9 +472,12 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
         factors = {"best": cfg.best_weight, "hip": cfg.hip_weight, "teacher": cfg.teacher_forcing_weight,
                    "bone": cfg.bone_weight, "adversarial": cfg.adversarial_weight}
         if cfg.endpoint_weight > 0:
-            last = losses.final_sample_index(metres, true_metres)  # (B,)
-            terms["endpoint"] = losses.best_of_n_loss(pose, batch["future_pose"], last, weights)
+            terms["endpoint"] = losses.best_of_n_loss(pose, batch["future_pose"], final, weights)
             factors["endpoint"] = cfg.endpoint_weight
+        if cfg.hip_final_weight > 0:
+            terms["hip_final"] = losses.best_of_n_loss(hip, batch["future_hip"],
+                                                       torch.full_like(best, hip.shape[1] - 2))
+            factors["hip_final"] = cfg.hip_final_weight
         if trainer.pool is not None:
             last_pose = batch["observed_pose"][:, -1] * stats["pose_std"] + stats["pose_mean"]  # (B, P)
             futures, valid = trainer.pool.neighbours(
@@ -512,7 +523,7 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
         if trainer.floor_margin is not None:
             # The samples whose hips the step rolled out: the best one and the critic's random
             # ones, so that over the steps every sample's body, and the hip module, learn it.
-            hip_height = hip[:, :-1, :, 2] * stats["hip_std"][2] + stats["hip_mean"][2]  # (B, 1 + k, T)
+            hip_height = hip[:, :1 + k, :, 2] * stats["hip_std"][2] + stats["hip_mean"][2]  # (B, 1 + k, T)
             pose_height = torch.cat([metres[rows, best][:, None], metres[rows[:, None], chosen]], 1)[..., 2::3]
             terms["floor"] = losses.floor_loss(hip_height, pose_height, batch["floor"],
                                                margin=trainer.floor_margin)
