@@ -149,14 +149,16 @@ def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory, synthetic_archive)
 
 @pytest.fixture(scope="session")
 def tiny_facing_checkpoint(tmp_path_factory: pytest.TempPathFactory, synthetic_archive) -> Path:
-    """As :func:`tiny_checkpoint`, with ``heading = "facing"``: the model works in each
-    window's facing frame."""
+    """As :func:`tiny_checkpoint`, with ``heading = "facing"`` (the model works in each
+    window's facing frame) and ``share_generators = false`` (N generators of their own,
+    :class:`~dmmgan.model.GeneratorBank`), as the shipped row is built."""
     from dmmgan.config import RunConfig
     from dmmgan.protocols import get_protocol
     from dmmgan.train import train
 
     folder = tmp_path_factory.mktemp("tiny-facing-run")
-    (folder / "tiny.toml").write_text(TINY_CONFIG.replace("[model]\n", '[model]\nheading = "facing"\n'))
+    (folder / "tiny.toml").write_text(TINY_CONFIG.replace(
+        "[model]\n", '[model]\nheading = "facing"\nshare_generators = false\n'))
     return train(RunConfig.from_file(folder / "tiny.toml"), archive=synthetic_archive,
                  protocol=get_protocol("dmmgan"), out=folder / "run", progress=False)
 

@@ -498,6 +498,9 @@ class GeneratorBank(nn.Module):
                                         lengths))
         outputs = []
         hidden = h.shape[-1]
+        # torch's ONNX lerp is nine nodes (a Where between two formulas), the same blend
+        # written out three: 5% off the exported model's latency (benchmarks/latency.py).
+        exporting = torch.onnx.is_in_onnx_export()
         for t in range(steps):
             # torch's GRU cell in six operations after the two products: the reset and update
             # gates share one sum and one sigmoid, and (1 - z) n + z h is one lerp.
@@ -508,7 +511,10 @@ class GeneratorBank(nn.Module):
                                           + hidden_gates[..., :2 * hidden]).chunk(2, -1)
             candidate = torch.tanh(torch.addcmul(input_gates[..., 2 * hidden:], reset,
                                                  hidden_gates[..., 2 * hidden:]))
-            h = torch.lerp(candidate, h, update)
+            if exporting:
+                h = candidate + update * (h - candidate)
+            else:
+                h = torch.lerp(candidate, h, update)
             previous = previous + torch.baddbmm(head_bias, h, head_weight)
             if project is not None:
                 previous = project(previous)
