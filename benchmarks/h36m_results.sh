@@ -44,8 +44,13 @@ row_reports() {  # session out: validation realism and groups; test, once, with 
 }
 
 mkdir -p "$runs/results"
+# Session 27 (issue 9): v30a's recipe with the critic at a quarter of its weight, for 55
+# minutes (v33a, the row).
+train_both dmmgan h36m-dmmgan-v33a-2proc h36m-dmmgan-v33a-2proc
+row_reports s27 h36m-dmmgan-v33a-2proc
 # Session 25 (issue 9): v29a's recipe for 58 minutes, best.pt chosen only among the steps with
-# no sample implausible in more than 5% of the validation windows (v30a, the row; 59 minutes).
+# no sample implausible in more than 5% of the validation windows (v30a, the row of session 25;
+# 59 minutes).
 train_both dmmgan h36m-dmmgan-v30a-2proc h36m-dmmgan-v30a-2proc
 row_reports s25 h36m-dmmgan-v30a-2proc
 # Session 17 (issue 9): the row's config with 32 multimodal futures (v18a, the row of sessions

@@ -48,11 +48,12 @@ class ConfigError(ValueError):
 class TrainConfig:
     """The training loop's knobs. Defaults are those of session 5's DMMGAN, except for the
     budget (steps, minutes) and threads, which ``benchmarks/configs/*.toml`` set per run; the
-    session-25 row (``h36m-dmmgan-v30a-2proc.toml``) also sets ``ema_decay``,
+    session-27 row (``h36m-dmmgan-v33a-2proc.toml``) also sets ``ema_decay``,
     ``critic_samples``, ``penalty_samples``, ``similarity_samples``, ``similarity_epsilon``,
     ``floor_weight``, ``multimodal_match``, ``multimodal_weight``, ``multimodal_futures``,
     ``pose_prior_weight``, ``pose_prior_isolation``, ``endpoint_weight``,
-    ``select_implausible``, ``augment_mirror``, ``onset_weight``, ``pose_loss_horizon`` and
+    ``adversarial_weight``, ``select_implausible``, ``augment_mirror``, ``onset_weight``,
+    ``pose_loss_horizon`` and
     ``[model] share_generators``, ``gru_hidden``, ``heading`` and ``hip_gru_hidden``
     (docs/MODEL.md).
 
