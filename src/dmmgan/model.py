@@ -501,6 +501,12 @@ class GeneratorBank(nn.Module):
         # torch's ONNX lerp is nine nodes (a Where between two formulas), the same blend
         # written out three: 5% off the exported model's latency (benchmarks/latency.py).
         exporting = torch.onnx.is_in_onnx_export()
+        if exporting and centre is not None:
+            # (previous - centre) @ W = previous @ W - centre @ W: one subtraction before the
+            # steps instead of one a step. Exported only, in float32; under bfloat16 the two
+            # large terms that cancel cost the centring's precision (BodyProjection.in_bone_rows).
+            prior_gates = prior_gates - (centre @ pose_weight)[:, None]
+            centre = None
         for t in range(steps):
             # torch's GRU cell in six operations after the two products: the reset and update
             # gates share one sum and one sigmoid, and (1 - z) n + z h is one lerp.
