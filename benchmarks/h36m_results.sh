@@ -44,8 +44,12 @@ row_reports() {  # session out: validation realism and groups; test, once, with 
 }
 
 mkdir -p "$runs/results"
+# Session 29 (issue 9): v33a's recipe with the generators' learning rate at 2e-3, for 55
+# minutes (v35a, the row).
+train_both dmmgan h36m-dmmgan-v35a-2proc h36m-dmmgan-v35a-2proc
+row_reports s29 h36m-dmmgan-v35a-2proc
 # Session 27 (issue 9): v30a's recipe with the critic at a quarter of its weight, for 55
-# minutes (v33a, the row).
+# minutes (v33a, session 27's row).
 train_both dmmgan h36m-dmmgan-v33a-2proc h36m-dmmgan-v33a-2proc
 row_reports s27 h36m-dmmgan-v33a-2proc
 # Session 25 (issue 9): v29a's recipe for 58 minutes, best.pt chosen only among the steps with

@@ -48,8 +48,9 @@ class ConfigError(ValueError):
 class TrainConfig:
     """The training loop's knobs. Defaults are those of session 5's DMMGAN, except for the
     budget (steps, minutes) and threads, which ``benchmarks/configs/*.toml`` set per run; the
-    session-27 row (``h36m-dmmgan-v33a-2proc.toml``) also sets ``ema_decay``,
-    ``critic_samples``, ``penalty_samples``, ``similarity_samples``, ``similarity_epsilon``,
+    session-29 row (``h36m-dmmgan-v35a-2proc.toml``) also sets ``learning_rate``,
+    ``ema_decay``, ``critic_samples``, ``penalty_samples``, ``similarity_samples``,
+    ``similarity_epsilon``,
     ``floor_weight``, ``multimodal_match``, ``multimodal_weight``, ``multimodal_futures``,
     ``pose_prior_weight``, ``pose_prior_isolation``, ``endpoint_weight``,
     ``adversarial_weight``, ``select_implausible``, ``augment_mirror``, ``onset_weight``,
