@@ -47,6 +47,11 @@ class ModelConfig:
     dropout: float = 0.1
     # Size of each learned prior z_n = f(l_E)_n; it seeds and conditions one roll-out.
     prior_dim: int = 64
+    # True: the map to the priors also reads the observed hip trajectory (normalised, relative
+    # to the hip at the last observed frame), so that the poses know how fast and which way
+    # the body moves; a pose alone does not say whether its legs walk or stand. False: the
+    # paper's pose module, which reads the poses only.
+    pose_sees_hip: bool = False
     # GRU state of the pose generators, as wide as the encoder: the N roll-outs are most of a
     # training step's cost, and 256 made a step ~2x slower on CPU for the budgeted runs.
     gru_hidden: int = 128
@@ -550,7 +555,8 @@ class PoseModule(nn.Module):
         # observed poses join the encoding: the encoder's layer norms rescale every frame, which
         # hides how fast the body moves.
         self.to_priors = nn.Sequential(
-            nn.Linear(config.observed_frames * (config.d_model + config.pose_dim), config.gru_hidden),
+            nn.Linear(config.observed_frames * (config.d_model + config.pose_dim
+                                                + (3 if config.pose_sees_hip else 0)), config.gru_hidden),
             nn.ReLU(),
             nn.Linear(config.gru_hidden, config.num_samples * config.prior_dim),
         )
@@ -570,17 +576,24 @@ class PoseModule(nn.Module):
         lengths = self.projection.lengths(observed_pose).repeat_interleave(repeats, dim=0)
         return {"projection": self.projection, "lengths": lengths}
 
-    def priors(self, observed_pose: Tensor) -> Tensor:
-        """``(B, T_obs, P) -> (B, N, prior_dim)``: the priors ``z = f(l_E)``."""
+    def priors(self, observed_pose: Tensor, observed_hip: Tensor | None = None) -> Tensor:
+        """observed_pose ``(B, T_obs, P)``, observed_hip ``(B, T_obs, 3)`` (read only with
+        ``pose_sees_hip``) -> ``(B, N, prior_dim)``: the priors ``z = f(l_E)``."""
         encoded = self.encoder(observed_pose).flatten(1)  # (B, T_obs * d)
-        latent = torch.cat([encoded, observed_pose.flatten(1)], dim=1)  # l_E: (B, T_obs * (d + P))
+        parts = [encoded, observed_pose.flatten(1)]
+        if self.config.pose_sees_hip:
+            if observed_hip is None:
+                raise ValueError("ModelConfig.pose_sees_hip: the pose module needs observed_hip")
+            parts.append(observed_hip.flatten(1))
+        latent = torch.cat(parts, dim=1)  # l_E: (B, T_obs * (d + P [+ 3]))
         return self.to_priors(latent).view(-1, self.config.num_samples, self.config.prior_dim)
 
-    def forward(self, observed_pose: Tensor) -> Tensor:
-        """``(B, T_obs, P) -> (B, N, T_pred, P)``: the N free-running roll-outs."""
+    def forward(self, observed_pose: Tensor, observed_hip: Tensor | None = None) -> Tensor:
+        """observed_pose ``(B, T_obs, P)``, observed_hip ``(B, T_obs, 3)`` (read only with
+        ``pose_sees_hip``) -> ``(B, N, T_pred, P)``: the N free-running roll-outs."""
         cfg = self.config
         batch = observed_pose.shape[0]
-        priors = self.priors(observed_pose)  # (B, N, Z)
+        priors = self.priors(observed_pose, observed_hip)  # (B, N, Z)
         last_pose = observed_pose[:, -1]  # (B, P)
         if cfg.share_generators:
             flat = self.generators[0](
@@ -607,6 +620,7 @@ class PoseModule(nn.Module):
         ratio: float,
         generator: torch.Generator | None = None,
         draws: Tensor | None = None,
+        observed_hip: Tensor | None = None,
     ) -> Tensor:
         """Roll out one sample per batch item with teacher forcing.
 
@@ -614,15 +628,16 @@ class PoseModule(nn.Module):
         sample_index ``(B,)`` long, the sample to roll out for each item (the best one, Γ).
         At every step after the first, each item independently (Bernoulli(``ratio``)) gets the
         ground-truth previous frame instead of its own prediction. ``ratio=0`` reproduces
-        ``forward(observed_pose)[b, sample_index[b]]``. The coin flips are ``draws < ratio``
-        for uniform ``draws (B, T_pred - 1)``, drawn from ``generator`` unless given (a
-        distributed run draws them for the whole global batch). Returns ``(B, T_pred, P)``.
+        ``forward(observed_pose, observed_hip)[b, sample_index[b]]``. The coin flips are
+        ``draws < ratio`` for uniform ``draws (B, T_pred - 1)``, drawn from ``generator``
+        unless given (a distributed run draws them for the whole global batch). observed_hip
+        ``(B, T_obs, 3)`` is read only with ``pose_sees_hip``. Returns ``(B, T_pred, P)``.
         """
         if not 0.0 <= ratio <= 1.0:
             raise ValueError(f"teacher forcing ratio must be in [0, 1], got {ratio!r}")
         batch = observed_pose.shape[0]
         steps = self.config.predicted_frames
-        priors = self.priors(observed_pose)  # (B, N, Z)
+        priors = self.priors(observed_pose, observed_hip)  # (B, N, Z)
         rows = torch.arange(batch, device=priors.device)
         prior = priors[rows, sample_index]  # (B, Z)
         last_pose = observed_pose[:, -1]  # (B, P)
@@ -753,7 +768,7 @@ class DMMGAN(nn.Module):
         """observed_pose ``(B, T_obs, P)``, observed_hip ``(B, T_obs, 3)`` ->
         pose ``(B, N, T_pred, P)``, hip ``(B, N, T_pred, 3)``."""
         self._check_observed(observed_pose, observed_hip)
-        pose = self.pose_module(observed_pose)
+        pose = self.pose_module(observed_pose, observed_hip)
         hip_input = pose.detach() if self.config.detach_pose_for_hip else pose
         return pose, self.hip_module(observed_hip, hip_input)
 
@@ -779,10 +794,12 @@ class DMMGAN(nn.Module):
         ratio: float,
         generator: torch.Generator | None = None,
         draws: Tensor | None = None,
+        observed_hip: Tensor | None = None,
     ) -> Tensor:
         """Teacher-forced pose roll-out of one sample per item, see
         :meth:`PoseModule.rollout_teacher_forced`. observed_pose ``(B, T_obs, P)``,
-        teacher_pose ``(B, T_pred, P)``, sample_index ``(B,)`` -> ``(B, T_pred, P)``."""
+        teacher_pose ``(B, T_pred, P)``, sample_index ``(B,)``, observed_hip ``(B, T_obs, 3)``
+        (read only with ``pose_sees_hip``) -> ``(B, T_pred, P)``."""
         cfg = self.config
         batch = observed_pose.shape[0]
         check_shape("observed_pose", observed_pose, (None, cfg.observed_frames, cfg.pose_dim))
@@ -790,7 +807,7 @@ class DMMGAN(nn.Module):
         check_shape("sample_index", sample_index, (batch,))
         return self.pose_module.rollout_teacher_forced(
             observed_pose, teacher_pose, sample_index, ratio=ratio, generator=generator,
-            draws=draws)
+            draws=draws, observed_hip=observed_hip)
 
     def _check_observed(self, observed_pose: Tensor, observed_hip: Tensor) -> None:
         cfg = self.config

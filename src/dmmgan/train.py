@@ -402,7 +402,7 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
         # losses use (the best one, a few random ones for the critic, the FDE's sample under
         # hip_final_weight, and the ground-truth pose): 2 + k (+ 1) instead of N + 1 roll-outs
         # of the hip module.
-        pose = model.pose_module(batch["observed_pose"]).float()  # (B, N, T, P)
+        pose = model.pose_module(batch["observed_pose"], batch["observed_hip"]).float()  # (B, N, T, P)
         metres = pose * stats["pose_std"] + stats["pose_mean"]  # (B, N, T, P)
         true_joints = batch["future_joints"]  # (B, T, J, 3)
         true_metres = true_joints[:, :, 1:].flatten(2)  # (B, T, P)
@@ -462,7 +462,8 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
             "teacher": losses.teacher_forcing_loss(
                 model.rollout_teacher_forced(batch["observed_pose"], batch["future_pose"], best,
                                              ratio=cfg.teacher_forcing_ratio,
-                                             draws=teacher_draws).float(),
+                                             draws=teacher_draws,
+                                             observed_hip=batch["observed_hip"]).float(),
                 batch["future_pose"], weights),
             "bone": losses.bone_length_loss(
                 torch.cat([torch.zeros_like(metres[..., :3]), metres], -1).unflatten(-1, (-1, 3)),
