@@ -50,15 +50,17 @@ def profile(config: RunConfig, archive, windows, repeats: int) -> dict[str, floa
     batch = make_batch(trainer, windows)
     model, critic = trainer.model, trainer.critic
     best = torch.zeros(len(batch["window"]), dtype=torch.long)
-    poses = model.pose_module(batch["observed_pose"]).detach()[:, :3]
+    poses = model.pose_module(batch["observed_pose"], batch["observed_hip"]).detach()[:, :3]
     observed = torch.randn(len(best), protocol.observed_frames, config.model.motion_dim
                            if hasattr(config.model, "motion_dim") else 51)
     future = torch.randn(len(best), protocol.predicted_frames, observed.shape[-1], requires_grad=True)
     parts = {
         "step": lambda: dmmgan_step(trainer, make_batch(trainer, windows)),
-        "pose_module": lambda: model.pose_module(batch["observed_pose"]).sum().backward(),
+        "pose_module": lambda: model.pose_module(batch["observed_pose"],
+                                                 batch["observed_hip"]).sum().backward(),
         "teacher_forcing": lambda: model.rollout_teacher_forced(
-            batch["observed_pose"], batch["future_pose"], best, ratio=0.5).sum().backward(),
+            batch["observed_pose"], batch["future_pose"], best, ratio=0.5,
+            observed_hip=batch["observed_hip"]).sum().backward(),
         "hip_module_3_sequences": lambda: model.predict_hip(batch["observed_hip"], poses).sum().backward(),
         "critic": lambda: critic(observed, future).sum().backward(),
         "gradient_penalty": lambda: losses.gradient_penalty(

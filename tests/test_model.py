@@ -109,6 +109,26 @@ def test_hip_only_ignores_the_pose() -> None:
 
 
 @pytest.mark.parametrize("share_generators", [True, False])
+def test_pose_sees_hip(share_generators: bool) -> None:
+    """With pose_sees_hip the poses depend on the observed hip trajectory (the paper's pose
+    module does not), teacher forcing at ratio 0 still reproduces the free roll-out, and a
+    call without the hip is an error."""
+    obs_pose, obs_hip = observed(tiny_config(), batch=3)
+    moved = obs_hip + torch.tensor([0.3, -0.2, 0.0])
+    for sees in (False, True):
+        model = DMMGAN(tiny_config(num_samples=3, share_generators=share_generators,
+                                   pose_sees_hip=sees)).eval()
+        pose, _ = model(obs_pose, obs_hip)
+        other, _ = model(obs_pose, moved)
+        assert torch.equal(pose, other) is not sees
+    index = torch.tensor([2, 0, 1])
+    forced = model.rollout_teacher_forced(obs_pose, torch.randn(3, 4, model.config.pose_dim), index,
+                                          ratio=0.0, observed_hip=obs_hip)
+    torch.testing.assert_close(forced, pose[torch.arange(3), index])
+    with pytest.raises(ValueError, match="needs observed_hip"):
+        model.pose_module(obs_pose)
+
+@pytest.mark.parametrize("share_generators", [True, False])
 def test_teacher_forcing_ratio_zero_reproduces_the_free_rollout(share_generators: bool) -> None:
     config = tiny_config(num_samples=3, share_generators=share_generators)
     model = DMMGAN(config).eval()
