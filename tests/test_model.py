@@ -128,6 +128,7 @@ def test_pose_sees_hip(share_generators: bool) -> None:
     with pytest.raises(ValueError, match="needs observed_hip"):
         model.pose_module(obs_pose)
 
+
 @pytest.mark.parametrize("share_generators", [True, False])
 def test_teacher_forcing_ratio_zero_reproduces_the_free_rollout(share_generators: bool) -> None:
     config = tiny_config(num_samples=3, share_generators=share_generators)

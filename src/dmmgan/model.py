@@ -50,7 +50,8 @@ class ModelConfig:
     # True: the map to the priors also reads the observed hip trajectory (normalised, relative
     # to the hip at the last observed frame), so that the poses know how fast and which way
     # the body moves; a pose alone does not say whether its legs walk or stand. False: the
-    # paper's pose module, which reads the poses only.
+    # paper's pose module, which reads the poses only. Session 30 measured it no better
+    # (docs/MODEL.md).
     pose_sees_hip: bool = False
     # GRU state of the pose generators, as wide as the encoder: the N roll-outs are most of a
     # training step's cost, and 256 made a step ~2x slower on CPU for the budgeted runs.
