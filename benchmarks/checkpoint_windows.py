@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -26,14 +27,18 @@ def checkpoint_parser(doc: str) -> argparse.ArgumentParser:
     return parser
 
 
-def checkpoint_windows(archive: MotionArchive, path: str, split: str
+def checkpoint_windows(archive: MotionArchive, path: str, split: str,
+                       val_fraction: float | None = None
                        ) -> tuple[dict[str, Any], RunConfig, WindowSet]:
     """The checkpoint's content, its config, and the windows of ``split`` ("val" or "test")
-    under its protocol and its ``[split]`` table (a held-out validation subject included)."""
+    under its protocol and its ``[split]`` table (a held-out validation subject included), or
+    with the tails of ``val_fraction`` where given (a run that held none out and trained on
+    them: its realism there, not its accuracy, measures something)."""
     content = load_checkpoint(path)
     config = RunConfig.from_resolved(content["config"])
     protocol = Protocol.from_dict(content["protocol"])
-    return content, config, make_windows(archive, protocol, split, config.split)
+    cut = config.split if val_fraction is None else replace(config.split, val_fraction=val_fraction)
+    return content, config, make_windows(archive, protocol, split, cut)
 
 
 def training_reference(archive: MotionArchive, config: RunConfig, windows: WindowSet) -> np.ndarray:

@@ -22,12 +22,17 @@ from dmmgan.predict import Predictor
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", required=True)
+    parser.add_argument("--val-fraction", type=float, default=None,
+                        help="cut validation as the tails of this fraction of each training "
+                             "sequence instead of the checkpoint's own split: for a run that "
+                             "trained on every frame ([split] val_fraction = 0), whose realism "
+                             "there still measures its bodies (its accuracy there is on seen frames)")
     parser.add_argument("checkpoints", nargs="+")
     args = parser.parse_args()
     torch.set_num_threads(1)
     archive = load_archive(args.data)
     for path in args.checkpoints:
-        content, config, windows = checkpoint_windows(archive, path, "val")
+        content, config, windows = checkpoint_windows(archive, path, "val", args.val_fraction)
         report = evaluate(Predictor.from_checkpoint(path).predict_numpy, windows, progress=False,
                           realism_reference=training_reference(archive, config, windows))
         keep = ("apd", "ade", "fde", "mmade", "mmfde", "ade_hip", "fde_hip", "limb_stretch",

@@ -22,6 +22,7 @@ from dmmgan.predict import Predictor
 from dmmgan.protocols import get_protocol
 from dmmgan.skeleton import H36M_17, HUMANEVA_15
 from dmmgan.train import may_be_best, train, worst_implausible
+from dmmgan.windows import SplitConfig
 
 def _train_cli(out: Path, config: Path | None, steps: int, *extra: str) -> subprocess.Popen:
     command = [sys.executable, "-m", "dmmgan.cli", "train", "--data", "synthetic", "--out", str(out),
@@ -644,6 +645,28 @@ def test_best_pt_is_the_best_step_whose_samples_are_all_plausible(tmp_path, tiny
         assert len(allowed) == 3
     else:  # an untrained model's samples are not all plausible in every window
         assert not allowed
+
+
+def test_a_run_with_no_validation_trains_on_every_frame_and_keeps_its_last_step(
+        tmp_path, tiny_config_path, synthetic_archive):
+    assert SplitConfig().validates and SplitConfig(val_fraction=0.0, val_subjects=("S8",)).validates
+    config = RunConfig.from_file(tiny_config_path)
+    config.split = SplitConfig(val_fraction=0.0)
+    assert not config.split.validates
+    config.train.validate_every = 1
+    out = tmp_path / "run"
+    train(config, archive=synthetic_archive, protocol=get_protocol("dmmgan"), out=out, steps=3,
+          progress=False)
+    logged = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert logged and not any("val/ade" in row for row in logged)
+    best, last = load_checkpoint(out / "best.pt"), load_checkpoint(out / "last.pt")
+    assert best["state"]["step"] == last["state"]["step"] == 3
+    for name, value in last["model"].items():
+        assert torch.equal(best["model"][name], value), name
+    config.train.select_implausible = 0.05  # chooses on validation, which there is none of
+    with pytest.raises(ValueError, match="holds none out"):
+        train(config, archive=synthetic_archive, protocol=get_protocol("dmmgan"),
+              out=tmp_path / "other", steps=1, progress=False)
 
 
 def test_model_choice_by_realism_needs_a_protocol_that_reaches_2_s(tmp_path, tiny_config_path,

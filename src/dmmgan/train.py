@@ -17,6 +17,7 @@ A run folder holds:
 - ``last.pt``: the latest checkpoint (every ``checkpoint_every`` steps, for ``--resume``);
 - ``best.pt``: the checkpoint with the best validation score (pose and hip ADE + FDE), among
   the steps whose every sample is plausible enough where ``train.select_implausible`` is set;
+  with no validation (``[split] val_fraction = 0`` and no ``val_subjects``), the last step's;
 
 A run killed at any moment resumes from ``last.pt`` and loses at most the steps since it; all
 random states are restored, so the resumed run continues exactly as if never stopped.
@@ -809,7 +810,8 @@ def _train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoc
             for name in earlier:
                 (out / name).unlink()
     train_windows = trainer.train_windows
-    val_windows = make_windows(archive, protocol, "val", trainer.config.split)
+    validates = trainer.config.split.validates
+    val_windows = make_windows(archive, protocol, "val", trainer.config.split) if validates else None
     cfg = trainer.config.train
     cfg.steps = cfg.steps if steps is None else steps
     cfg.minutes = cfg.minutes if minutes is None else minutes
@@ -817,6 +819,10 @@ def _train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoc
     # The training poses that the realism-aware model choice measures against (rank 0 validates).
     reference = None
     if cfg.select_implausible:
+        if not validates:
+            raise ValueError("train.select_implausible chooses best.pt on validation, and this "
+                             "split holds none out ([split] val_fraction = 0, no val_subjects): "
+                             "set it to 0, or keep a validation split")
         if 2.0 not in realism_frames(trainer.protocol):
             raise ValueError(f"train.select_implausible needs a protocol that predicts 2 s "
                              f"ahead; this one predicts {trainer.protocol.predicted_frames} "
@@ -862,7 +868,8 @@ def _train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoc
                 log.flush()
                 bar.set_postfix({k: f"{v:.3f}" for k, v in list(values.items())[1:4]})
             finished = step >= cfg.steps or (cfg.minutes and trainer.state.elapsed >= 60 * cfg.minutes)
-            if main and (step % cfg.validate_every == 0 or finished) and step > first_scored_step(trainer):
+            if (main and validates and (step % cfg.validate_every == 0 or finished)
+                    and step > first_scored_step(trainer)):
                 report = validate(trainer, val_windows, reference)
                 metrics = report["metrics"]
                 score = validation_score(metrics)

@@ -38,6 +38,8 @@ class SplitConfig:
     test_subjects: tuple[str, ...] = ()
     # The tail of each training sequence held out for validation (hyper-parameters, model
     # selection). 10% keeps ~90% of the training motion while giving ~1,000 validation windows.
+    # 0 with no val_subjects: no validation, every training frame trains (a final model whose
+    # recipe was chosen on validation before; best.pt is then the last step's).
     val_fraction: float = 0.1
     # Training subjects held out whole for validation (for example ("S8",)): their sequences
     # give validation windows only, so that model choice sees a person it never trained on.
@@ -53,6 +55,11 @@ class SplitConfig:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
         if self.train_stride < 1:
             raise ValueError(f"train_stride must be >= 1, got {self.train_stride}")
+
+    @property
+    def validates(self) -> bool:
+        """Whether this split holds anything out for validation."""
+        return self.val_fraction > 0 or bool(self.val_subjects)
 
     def resolved(self, skeleton: Skeleton) -> "SplitConfig":
         """This split with the empty subject lists filled in from the dataset of ``skeleton``."""
