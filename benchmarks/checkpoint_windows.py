@@ -31,14 +31,17 @@ def checkpoint_windows(archive: MotionArchive, path: str, split: str,
                        val_fraction: float | None = None
                        ) -> tuple[dict[str, Any], RunConfig, WindowSet]:
     """The checkpoint's content, its config, and the windows of ``split`` ("val" or "test")
-    under its protocol and its ``[split]`` table (a held-out validation subject included), or
-    with the tails of ``val_fraction`` where given (a run that held none out and trained on
-    them: its realism there, not its accuracy, measures something)."""
+    under its protocol and its ``[split]`` table (a held-out validation subject included).
+    With ``val_fraction``, the config's split is cut at that fraction instead, for a run that
+    held nothing out and trained on those tails: its realism there, against the training
+    poses of that cut (which leaves the tails out of the reference), still measures its
+    bodies; its accuracy there is on frames it trained on."""
     content = load_checkpoint(path)
     config = RunConfig.from_resolved(content["config"])
+    if val_fraction is not None:
+        config = replace(config, split=replace(config.split, val_fraction=val_fraction))
     protocol = Protocol.from_dict(content["protocol"])
-    cut = config.split if val_fraction is None else replace(config.split, val_fraction=val_fraction)
-    return content, config, make_windows(archive, protocol, split, cut)
+    return content, config, make_windows(archive, protocol, split, config.split)
 
 
 def training_reference(archive: MotionArchive, config: RunConfig, windows: WindowSet) -> np.ndarray:

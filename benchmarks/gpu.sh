@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The headline DMMGAN row of docs/RESULTS.md (CONFIG, by default
-# benchmarks/configs/h36m-dmmgan-v35a-2proc.toml for the 5,400 steps its CPU run reached in its
+# benchmarks/configs/h36m-dmmgan-v39a-2proc.toml for the 5,500 steps its CPU run reached in its
 # 55 minutes; another CONFIG takes its own step budget) trained on one GPU,
 # then evaluated on the test split; prints the step time, windows a second and the test
 # figures as JSON (benchmarks/train_speed.py).
@@ -14,9 +14,9 @@ data=${1:?usage: $0 path/to/h36m_17j_50hz.npz [runs-folder]}
 runs=${2:-runs}
 device=${DEVICE:-cuda}
 precision=${PRECISION:-fp32}
-row=benchmarks/configs/h36m-dmmgan-v35a-2proc.toml
+row=benchmarks/configs/h36m-dmmgan-v39a-2proc.toml
 config=${CONFIG:-$row}
-[ "$config" = "$row" ] && STEPS=${STEPS:-5400}  # the steps of the row's 55 CPU minutes
+[ "$config" = "$row" ] && STEPS=${STEPS:-5500}  # the steps of the row's 55 CPU minutes
 python=${PYTHON:-.venv/bin/python}
 out="$runs/gpu-$(basename "$config" .toml)-$device-$precision"
 mkdir -p "$runs"

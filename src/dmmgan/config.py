@@ -48,15 +48,14 @@ class ConfigError(ValueError):
 class TrainConfig:
     """The training loop's knobs. Defaults are those of session 5's DMMGAN, except for the
     budget (steps, minutes) and threads, which ``benchmarks/configs/*.toml`` set per run; the
-    session-29 row (``h36m-dmmgan-v35a-2proc.toml``) also sets ``learning_rate``,
+    session-31 row (``h36m-dmmgan-v39a-2proc.toml``) also sets ``learning_rate``,
     ``ema_decay``, ``critic_samples``, ``penalty_samples``, ``similarity_samples``,
-    ``similarity_epsilon``,
-    ``floor_weight``, ``multimodal_match``, ``multimodal_weight``, ``multimodal_futures``,
-    ``pose_prior_weight``, ``pose_prior_isolation``, ``endpoint_weight``,
-    ``adversarial_weight``, ``select_implausible``, ``augment_mirror``, ``onset_weight``,
-    ``pose_loss_horizon`` and
-    ``[model] share_generators``, ``gru_hidden``, ``heading`` and ``hip_gru_hidden``
-    (docs/MODEL.md).
+    ``similarity_epsilon``, ``floor_weight``, ``multimodal_match``, ``multimodal_weight``,
+    ``multimodal_futures``, ``pose_prior_weight``, ``pose_prior_isolation``,
+    ``endpoint_weight``, ``adversarial_weight``, ``augment_mirror``, ``onset_weight``,
+    ``pose_loss_horizon``, ``[model] share_generators``, ``gru_hidden``, ``heading`` and
+    ``hip_gru_hidden`` and ``[split] val_fraction = 0`` (docs/MODEL.md); its recipe, session
+    29's ``h36m-dmmgan-v35a-2proc.toml``, also sets ``select_implausible``.
 
     The loss weights below are DMMGAN's; DLow and STPOTR keep theirs in their ``[model]``
     config, and use the budget, batch, learning rate, clipping and schedule from here."""
