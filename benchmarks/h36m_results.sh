@@ -31,26 +31,16 @@ train_both() {  # protocol config out: one run, two gloo processes of one thread
     $dmmgan train --nproc 2 --data "$data" "${resume[@]}" --out "$runs/$3" > "$runs/$3.log" 2>&1
 }
 
-row_reports() {  # session out: validation realism and groups; test, once, with groups and
-    # the hip module fed the true pose (docs/RESULTS.md)
-    local best="$runs/$2/best.pt"
-    $python benchmarks/validate_realism.py --data "$data" "$best" > "$runs/results/$1-$2-val.json"
-    for split in val test; do
+row_reports() {  # session out [val-fraction]: validation realism and groups; test, once, with
+    # groups and the hip module fed the true pose (docs/RESULTS.md). With a val-fraction, a run
+    # that held nothing out ([split] val_fraction = 0): realism on the tails it trained on
+    local best="$runs/$2/best.pt" tails=() splits="val test"
+    [ -n "${3:-}" ] && tails=(--val-fraction "$3") && splits=test
+    $python benchmarks/validate_realism.py --data "$data" "${tails[@]}" "$best" > "$runs/results/$1-$2-val.json"
+    for split in $splits; do
         $python benchmarks/sample_groups.py --data "$data" --explorers 4 --split $split "$best" \
             > "$runs/results/$1-$2-groups-$split.json"
     done
-    $dmmgan evaluate --checkpoint "$best" --data "$data" --json "$runs/results/$1-$2.json"
-    $python benchmarks/hip_given_pose.py --data "$data" --split test "$best" > "$runs/results/$1-$2-hip-given-pose-test.json"
-}
-
-tails_reports() {  # session out: a run that held nothing out ([split] val_fraction = 0):
-    # realism on the tails it trained on, then test, once, with groups and the hip module fed
-    # the true pose
-    local best="$runs/$2/best.pt"
-    $python benchmarks/validate_realism.py --data "$data" --val-fraction 0.1 "$best" \
-        > "$runs/results/$1-$2-tails.json"
-    $python benchmarks/sample_groups.py --data "$data" --explorers 4 --split test "$best" \
-        > "$runs/results/$1-$2-groups-test.json"
     $dmmgan evaluate --checkpoint "$best" --data "$data" --json "$runs/results/$1-$2.json"
     $python benchmarks/hip_given_pose.py --data "$data" --split test "$best" > "$runs/results/$1-$2-hip-given-pose-test.json"
 }
@@ -59,7 +49,7 @@ mkdir -p "$runs/results"
 # Session 31 (issue 9): v35a's recipe on every frame of the training subjects, nothing held
 # out for validation, for 55 minutes (v39a, the row).
 train_both dmmgan h36m-dmmgan-v39a-2proc h36m-dmmgan-v39a-2proc
-tails_reports s31 h36m-dmmgan-v39a-2proc
+row_reports s31 h36m-dmmgan-v39a-2proc 0.1
 # Session 29 (issue 9): v33a's recipe with the generators' learning rate at 2e-3, for 55
 # minutes (v35a, the row of sessions 29 and 30).
 train_both dmmgan h36m-dmmgan-v35a-2proc h36m-dmmgan-v35a-2proc

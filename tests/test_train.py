@@ -22,7 +22,7 @@ from dmmgan.predict import Predictor
 from dmmgan.protocols import get_protocol
 from dmmgan.skeleton import H36M_17, HUMANEVA_15
 from dmmgan.train import may_be_best, train, worst_implausible
-from dmmgan.windows import SplitConfig
+from dmmgan.windows import SplitConfig, make_windows
 
 def _train_cli(out: Path, config: Path | None, steps: int, *extra: str) -> subprocess.Popen:
     command = [sys.executable, "-m", "dmmgan.cli", "train", "--data", "synthetic", "--out", str(out),
@@ -661,6 +661,9 @@ def test_a_run_with_no_validation_trains_on_every_frame_and_keeps_its_last_step(
     assert logged and not any("val/ade" in row for row in logged)
     best, last = load_checkpoint(out / "best.pt"), load_checkpoint(out / "last.pt")
     assert best["state"]["step"] == last["state"]["step"] == 3
+    every_frame = make_windows(synthetic_archive, get_protocol("dmmgan"), "train", config.split)
+    assert len(every_frame) > len(make_windows(synthetic_archive, get_protocol("dmmgan"), "train"))
+    assert best["data"]["fingerprint"] == every_frame.fingerprint  # the tails trained too
     for name, value in last["model"].items():
         assert torch.equal(best["model"][name], value), name
     config.train.select_implausible = 0.05  # chooses on validation, which there is none of
