@@ -668,8 +668,9 @@ def test_a_run_with_no_validation_trains_on_every_frame_and_keeps_its_last_step(
         assert torch.equal(best["model"][name], value), name
     config.train.select_implausible = 0.05  # chooses on validation, which there is none of
     with pytest.raises(ValueError, match="holds none out"):
-        train(config, archive=synthetic_archive, protocol=get_protocol("dmmgan"),
-              out=tmp_path / "other", steps=1, progress=False)
+        train(config, archive=synthetic_archive, protocol=get_protocol("dmmgan"), out=out,
+              steps=1, progress=False, overwrite=True)
+    assert load_checkpoint(out / "best.pt")["state"]["step"] == 3  # refused before --overwrite deleted
 
 
 def test_model_choice_by_realism_needs_a_protocol_that_reaches_2_s(tmp_path, tiny_config_path,

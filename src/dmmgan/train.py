@@ -51,7 +51,7 @@ from tqdm.auto import tqdm
 from dmmgan import losses
 from dmmgan.allocator import keep_freed_memory
 from dmmgan.checkpoint import CheckpointError, load_checkpoint, load_state, save_checkpoint
-from dmmgan.config import RunConfig
+from dmmgan.config import RunConfig, TrainConfig
 from dmmgan.data import MotionArchive
 from dmmgan.devices import autocast, check_precision, resolve_device
 from dmmgan.distributed import (Processes, average_gradients, average_values, barrier,
@@ -802,6 +802,8 @@ def _train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoc
         trainer = build_trainer(config, protocol, archive,
                                 make_windows(archive, protocol, "train", config.split),
                                 device=device, precision=precision, processes=processes)
+    validates = trainer.config.split.validates
+    _check_model_choice(trainer.config.train, trainer.protocol, validates)  # before --overwrite deletes
     broadcast_modules([trainer.model, trainer.critic], processes)
     barrier(processes)  # every process has read the folder before rank 0 changes it
     if main:
@@ -810,24 +812,13 @@ def _train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoc
             for name in earlier:
                 (out / name).unlink()
     train_windows = trainer.train_windows
-    validates = trainer.config.split.validates
     val_windows = make_windows(archive, protocol, "val", trainer.config.split) if validates else None
     cfg = trainer.config.train
     cfg.steps = cfg.steps if steps is None else steps
     cfg.minutes = cfg.minutes if minutes is None else minutes
     cfg.__post_init__()
     # The training poses that the realism-aware model choice measures against (rank 0 validates).
-    reference = None
-    if cfg.select_implausible:
-        if not validates:
-            raise ValueError("train.select_implausible chooses best.pt on validation, and this "
-                             "split holds none out ([split] val_fraction = 0, no val_subjects): "
-                             "set it to 0, or keep a validation split")
-        if 2.0 not in realism_frames(trainer.protocol):
-            raise ValueError(f"train.select_implausible needs a protocol that predicts 2 s "
-                             f"ahead; this one predicts {trainer.protocol.predicted_frames} "
-                             f"frames at {trainer.protocol.fps:g} fps")
-        reference = realism_reference(train_windows) if main else None
+    reference = realism_reference(train_windows) if cfg.select_implausible and main else None
     if cfg.num_threads:
         torch.set_num_threads(cfg.num_threads)
     keep_freed_memory()
@@ -897,6 +888,21 @@ def _train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoc
         save_checkpoint(best, trainer.payload(with_training_state=False))
     barrier(processes)  # best.pt exists when any process returns
     return best
+
+
+def _check_model_choice(cfg: TrainConfig, protocol: Protocol, validates: bool) -> None:
+    """Refuse a ``select_implausible`` that cannot work: with no validation split, or with a
+    protocol that does not predict 2 s ahead."""
+    if not cfg.select_implausible:
+        return
+    if not validates:
+        raise ValueError("train.select_implausible chooses best.pt on validation, and this "
+                         "split holds none out ([split] val_fraction = 0, no val_subjects): "
+                         "set it to 0, or keep a validation split")
+    if 2.0 not in realism_frames(protocol):
+        raise ValueError(f"train.select_implausible needs a protocol that predicts 2 s "
+                         f"ahead; this one predicts {protocol.predicted_frames} "
+                         f"frames at {protocol.fps:g} fps")
 
 
 def _check_writable(out: Path) -> None:
