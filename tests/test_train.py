@@ -269,6 +269,38 @@ def test_mirror_augmentation_needs_left_and_right(synthetic_archive):
         config.resolved(get_protocol("dmmgan"), asymmetric)
 
 
+def test_speed_augmentation_adds_the_sequences_cut_at_other_speeds(tmp_path, tiny_config_path,
+                                                                   synthetic_archive):
+    from dmmgan.config import TrainConfig
+    from dmmgan.windows import training_windows
+
+    protocol = get_protocol("dmmgan")
+    plain = make_windows(synthetic_archive, protocol, "train")
+    both = training_windows(synthetic_archive, protocol, SplitConfig(), (0.8, 1.2))
+    slow, fast = (make_windows(synthetic_archive, dataclasses.replace(protocol, frame_step=step), "train")
+                  for step in (4, 6))
+    assert len(both) == len(plain) + len(slow) + len(fast) and len(slow) > len(plain) > len(fast)
+    np.testing.assert_array_equal(both.gather(np.arange(len(plain))), plain.gather())
+    for index, step in ((len(plain) + 5, 4), (len(both) - 1, 6), (len(plain) + len(slow) + 3, 6)):
+        key, start = both.keys[index], both.starts[index]
+        source = synthetic_archive.sequences[key]
+        np.testing.assert_array_equal(both.gather([index])[0],
+                                      source[start:start + step * protocol.window_frames:step])
+    assert both.fingerprint != plain.fingerprint
+    for speed in (1.0, 1.1, 0.0):  # steps 5 (the protocol's own), 5.5 and 0
+        with pytest.raises(ConfigError, match="augment_speed.*whole number"):
+            RunConfig(train=TrainConfig(augment_speed=(speed,))).resolved(protocol, synthetic_archive.skeleton)
+    # A run trains on them all, and resumes on the same windows.
+    config = RunConfig.from_file(tiny_config_path)
+    config.train.augment_speed = (0.8, 1.2)
+    out = tmp_path / "run"
+    train(config, archive=synthetic_archive, protocol=protocol, out=out, steps=1, progress=False)
+    assert load_checkpoint(out / "last.pt")["data"]["fingerprint"] == both.fingerprint
+    train(None, archive=synthetic_archive, protocol=protocol, out=out, steps=2, resume=True,
+          progress=False)
+    assert load_checkpoint(out / "last.pt")["state"]["step"] == 2
+
+
 def test_multimodal_pool_gives_close_futures_of_other_sequences(synthetic_archive):
     from dmmgan.multimodal import MultimodalPool, sequence_ids
     from dmmgan.representation import pose_vectors

@@ -28,7 +28,7 @@ from dmmgan.methods import METHODS, MethodConfig
 from dmmgan.model import ModelConfig
 from dmmgan.protocols import Protocol
 from dmmgan.skeleton import Skeleton, hip_joints
-from dmmgan.windows import SplitConfig
+from dmmgan.windows import SplitConfig, speed_step
 
 VARIANTS = ("dmmgan", "mmgan", "hip-only")
 # Model config fields that the protocol, the skeleton and the variant decide.
@@ -205,6 +205,10 @@ class TrainConfig:
     # left joint swapped with its right one (the skeleton's symmetry pairs), so that the model
     # sees each motion as the other side of the body would make it.
     augment_mirror: bool = False
+    # Speed augmentation (session 32): the training sequences are also cut at each of these
+    # speeds, every (frame_step * speed)-th source frame (dmmgan.windows.training_windows;
+    # 0.8 and 1.2 at the dmmgan protocol), and a batch draws from all the windows alike.
+    augment_speed: tuple[float, ...] = ()
     log_every: int = 50
     validate_every: int = 500
     # Model choice. 0: best.pt is the validation step of lowest pose and hip ADE + FDE. In
@@ -353,6 +357,11 @@ class RunConfig:
         if train.method == "dmmgan" and train.reach_weight > 0 and train.multimodal_weight == 0:
             raise ConfigError("reach_weight measures each sample's distance to the multimodal "
                               "pseudo futures: it needs multimodal_weight > 0")
+        for speed in train.augment_speed:
+            try:
+                speed_step(protocol, speed)
+            except ValueError as error:
+                raise ConfigError(f"train.augment_speed: {error}") from error
         if train.augment_mirror and not skeleton.symmetry:
             raise ConfigError(f"augment_mirror swaps left and right joints, and skeleton "
                               f"{skeleton.name!r} has no left/right pairs")

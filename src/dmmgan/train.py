@@ -65,7 +65,7 @@ from dmmgan.pose_prior import PosePrior
 from dmmgan.predict import Predictor, encode_history
 from dmmgan.protocols import Protocol
 from dmmgan.representation import Normalizer, facing_hips, model_frame, pose_vectors
-from dmmgan.windows import WindowSet, make_windows
+from dmmgan.windows import WindowSet, make_windows, training_windows
 
 # Windows used to fit the normalisation statistics (a seeded random subset).
 NORMALIZER_WINDOWS = 20_000
@@ -293,7 +293,7 @@ def restore_trainer(path: Path, archive: MotionArchive, *, device: str | torch.d
         raise CheckpointError(f"{str(path)!r} was trained on skeleton {content['skeleton']['name']!r}, "
                               f"not {archive.skeleton.name!r}")
     config = config.resolved(protocol, archive.skeleton)
-    train_windows = make_windows(archive, protocol, "train", config.split)
+    train_windows = training_windows(archive, protocol, config.split, config.train.augment_speed)
     saved = content.get("data")  # older checkpoints have none
     if saved is not None and saved["fingerprint"] != train_windows.fingerprint:
         raise CheckpointError(f"{str(path)!r} was trained on {saved['source']!r}, and the training "
@@ -800,7 +800,8 @@ def _train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoc
         raise ValueError("a new run needs a config")
     else:
         trainer = build_trainer(config, protocol, archive,
-                                make_windows(archive, protocol, "train", config.split),
+                                training_windows(archive, protocol, config.split,
+                                                 config.train.augment_speed),
                                 device=device, precision=precision, processes=processes)
     validates = trainer.config.split.validates
     _check_model_choice(trainer.config.train, trainer.protocol, validates)  # before --overwrite deletes

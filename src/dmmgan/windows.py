@@ -8,7 +8,8 @@ rate, phase 0), windows start at ``s = 0, t_obs, 2 t_obs, ...`` while
 when the protocol subsamples, use every phase of the subsampling. Validation takes the last
 ``val_fraction`` of each training sequence, so it never touches the test subjects nor overlaps
 the training frames. The subjects of each split and the takes left out default to those of
-the archive's dataset (:mod:`dmmgan.datasets`).
+the archive's dataset (:mod:`dmmgan.datasets`). :func:`training_windows` may add the training
+sequences cut again at other speeds (``[train] augment_speed``).
 """
 
 from __future__ import annotations
@@ -198,3 +199,35 @@ def make_windows(archive: MotionArchive, protocol: Protocol, split: str,
         skeleton=archive.skeleton,
         excluded=excluded,
     )
+
+
+def speed_step(protocol: Protocol, speed: float) -> int:
+    """The source-frame step that plays ``protocol``'s windows ``speed`` times as fast: every
+    ``frame_step * speed``-th source frame, which must be a whole number other than
+    ``frame_step`` (0.8 and 1.2 at the ``dmmgan`` protocol's step of 5: steps 4 and 6)."""
+    step = protocol.frame_step * speed
+    if speed <= 0 or abs(step - round(step)) > 1e-6 or round(step) == protocol.frame_step:
+        raise ValueError(f"a speed of {speed!r} would take every {step:g}-th source frame at "
+                         f"protocol {protocol.name!r} (frame step {protocol.frame_step}): a speed "
+                         "must make it a whole number other than the step itself")
+    return int(round(step))
+
+
+def training_windows(archive: MotionArchive, protocol: Protocol, config: SplitConfig = SplitConfig(),
+                     speeds: tuple[float, ...] = ()) -> WindowSet:
+    """The ``"train"`` windows of :func:`make_windows`, followed by the same sequences cut
+    again at each of ``speeds`` (:func:`speed_step`; 1.2: the same 25 frames span 1.2 times as
+    long, so the person moves 1.2 times as fast), each variant with all of its windows. People
+    walk, turn and gesture at speeds of their own (on Human3.6M the training subjects' mean
+    joint speed differs by up to 44% from one to another), so a new person's motion is, in
+    part, a known motion played faster or slower."""
+    sets = [make_windows(archive, protocol, "train", config)]
+    sets += [make_windows(archive, replace(protocol, frame_step=speed_step(protocol, speed)),
+                          "train", config) for speed in speeds]
+    if len(sets) == 1:
+        return sets[0]
+    shifts = np.cumsum([0] + [len(item.buffer) for item in sets[:-1]])
+    return replace(sets[0], buffer=np.concatenate([item.buffer for item in sets]),
+                   offsets=np.concatenate([item.offsets + shift for item, shift in zip(sets, shifts)]),
+                   keys=[key for item in sets for key in item.keys],
+                   starts=np.concatenate([item.starts for item in sets]))
