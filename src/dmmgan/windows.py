@@ -218,9 +218,9 @@ def training_windows(archive: MotionArchive, protocol: Protocol, config: SplitCo
     """The ``"train"`` windows of :func:`make_windows`, followed by the same sequences cut
     again at each of ``speeds`` (:func:`speed_step`; 1.2: the same 25 frames span 1.2 times as
     long, so the person moves 1.2 times as fast), each variant with all of its windows. People
-    walk, turn and gesture at speeds of their own (on Human3.6M the training subjects' mean
-    joint speed differs by up to 44% from one to another), so a new person's motion is, in
-    part, a known motion played faster or slower."""
+    move at speeds of their own (on Human3.6M the subjects' mean pose change per frame differs
+    by up to 44%), but on a held-out subject [0.8, 1.2] cost 0.014 m of FDE (docs/MODEL.md,
+    session 32)."""
     sets = [make_windows(archive, protocol, "train", config)]
     sets += [make_windows(archive, replace(protocol, frame_step=speed_step(protocol, speed)),
                           "train", config) for speed in speeds]
