@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/finetune_ab.py --data path/to/h36m.npz runs/NAME/last.pt \\
         --steps 800 --out runs/ab-NAME.pt [--set onset_weight=64 ...] [--learning-rate 1e-4]
-        [--draw-seed S] [--ema 0.99 --ema 0.998 ...]
+        [--draw-seed S] [--ema 0.99 --ema 0.998 ...] [--train-only hip]
 
 Loads the model, critic and optimizer states of ``last.pt`` (any process count) into a trainer
 of its own config with the ``[train]`` overrides of ``--set KEY=VALUE``, takes ``--steps`` steps
@@ -13,7 +13,8 @@ without an override, differ only by it (and by their random draws), which two se
 trained runs of an hour do not (session 17: 0.01 m of validation ADE between two runs of one
 config). ``--ema DECAY`` (repeatable) also keeps an exponential moving average of the model's
 weights over the arm's steps and writes it beside ``--out`` as ``OUT-emaDECAY.pt``: the raw and
-the averaged weights of one trajectory, side by side. Prints JSON: the arm, its settings and
+the averaged weights of one trajectory, side by side. ``--train-only hip`` freezes the pose
+module, so that arms of the hip losses differ in the hip module alone. Prints JSON: the arm, its settings and
 its seconds a step.
 """
 
@@ -50,6 +51,10 @@ def main() -> None:
     parser.add_argument("--draw-seed", type=int,
                         help="reseed the batches' and the steps' random draws (default: the "
                              "config's seed; the normaliser and the pools keep it)")
+    parser.add_argument("--train-only", choices=("hip",),
+                        help="train only the hip module: the poses stay those of the checkpoint's "
+                             "model (its average, where the run kept one) and the arm keeps no "
+                             "moving average of its own")
     parser.add_argument("--ema", type=float, action="append", default=[], metavar="DECAY",
                         help="also write the weights' moving average at this decay (repeatable)")
     args = parser.parse_args()
@@ -66,6 +71,8 @@ def main() -> None:
     rate = args.learning_rate or 0.1 * config.train.learning_rate
     # A constant rate: the schedule's fraction stays 0 with a budget far beyond these steps.
     config.train.learning_rate, config.train.steps, config.train.num_threads = rate, 10 ** 9, 1
+    if args.train_only:
+        config.train.ema_decay = 0.0
     config.train.__post_init__()
     protocol = Protocol.from_dict(content["protocol"])
     windows = make_windows(archive, protocol, "train", config.split)
@@ -74,7 +81,13 @@ def main() -> None:
     if any(not torch.allclose(torch.as_tensor(trainer.normalizer.to_arrays()[k]), v)
            for k, v in saved_stats.items()):
         raise SystemExit("the rebuilt normaliser differs from the checkpoint's")
-    trainer.load_weights(content, args.checkpoint)
+    if args.train_only:
+        # The model that predicts, and its pose module frozen: only the hip module learns.
+        load_state(trainer.model, content["model"], what="model", path=args.checkpoint)
+        for parameter in trainer.model.pose_module.parameters():
+            parameter.requires_grad_(False)
+    else:
+        trainer.load_weights(content, args.checkpoint)
     load_state(trainer.critic, content["critic"], what="critic", path=args.checkpoint)
     for name, optimizer in trainer.optimizers.items():
         optimizer.load_state_dict(content["optimizers"][name])
@@ -102,6 +115,7 @@ def main() -> None:
                         trainer.payload(with_training_state=False))
     print(json.dumps({"from": args.checkpoint, "out": str(args.out), "steps": args.steps,
                       "learning_rate": rate, "overrides": overrides, "draw_seed": args.draw_seed,
+                      "train_only": args.train_only,
                       "seconds_a_step": round(seconds, 3)}))
 
 

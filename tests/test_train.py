@@ -461,6 +461,36 @@ def test_hip_final_term_adds_the_fde_samples_hip_and_leaves_the_other_terms(synt
         RunConfig.from_dict({"train": {"hip_final_weight": -1.0}})
 
 
+def test_hip_loss_in_metres_weighs_each_coordinate_by_its_variance(synthetic_archive):
+    from dmmgan.train import build_trainer, data_weights, dmmgan_step, make_batch
+    from dmmgan.windows import make_windows
+
+    std = torch.tensor([0.2, 0.3, 0.05])
+    assert data_weights(std, "paper", "uniform", 4) is None
+    metric = data_weights(std, "metric", "uniform", 4)  # (3,)
+    torch.testing.assert_close(metric, std.pow(2) / std.pow(2).mean())
+    assert metric.mean().item() == pytest.approx(1.0)
+    linear = data_weights(std, "metric", "linear", 4)  # (4, 3): frame k of 4 weighs 2k / 5
+    torch.testing.assert_close(linear, torch.tensor([0.4, 0.8, 1.2, 1.6])[:, None] * metric)
+    # In a step: the same draws, the hip term changes and the pose terms do not.
+    protocol = get_protocol("dmmgan")
+    windows = make_windows(synthetic_archive, protocol, "train")
+    runs = {}
+    for loss in ("paper", "metric"):
+        config = RunConfig.from_dict({"model": {"dropout": 0.0},
+                                      "train": {"batch_size": 8, "multimodal_pool": 2000,
+                                                "hip_loss": loss}})
+        trainer = build_trainer(config, protocol, synthetic_archive, windows)
+        runs[loss] = dmmgan_step(trainer, make_batch(trainer, windows))
+    assert runs["metric"]["hip"] != pytest.approx(runs["paper"]["hip"], rel=1e-3)
+    for name in ("best", "teacher", "critic"):
+        assert runs["metric"][name] == pytest.approx(runs["paper"][name], rel=1e-5), name
+    with pytest.raises(ConfigError, match="unknown hip_loss "):
+        RunConfig.from_dict({"train": {"hip_loss": "metres"}})
+    with pytest.raises(ConfigError, match="unknown hip_loss_horizon"):
+        RunConfig.from_dict({"train": {"hip_loss_horizon": "late"}})
+
+
 def test_reach_prior_in_a_step_spares_most_true_futures(synthetic_archive):
     from dmmgan.losses import reach_distances
     from dmmgan.representation import pose_vectors

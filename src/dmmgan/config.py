@@ -92,6 +92,14 @@ class TrainConfig:
     # picks it), whose hip the metric's fde_hip scores; the hip loss above trains Gamma's hip and
     # the hip given the true pose only (session 26). 0: off (the paper).
     hip_final_weight: float = 0.0
+    # The hip MSE terms (hip, hip_final): "paper", on z-scores, in which a metre of the hip's
+    # height weighs about 30 times a metre of its travel forward (the height's spread is 0.06 m,
+    # the travel's 0.31 m on Human3.6M); "metric", in metres (rescaled by the mean hip
+    # variance, so their size stays that of a z-score MSE), as the trajectory metrics measure
+    # it (session 33).
+    hip_loss: str = "paper"
+    # How the future frames weigh in the hip MSE terms, as pose_loss_horizon for the poses.
+    hip_loss_horizon: str = "uniform"
     teacher_forcing_weight: float = 0.5
     # Chance that a step of the teacher-forced roll-out of the best sample gets the ground truth.
     teacher_forcing_ratio: float = 0.5
@@ -250,6 +258,11 @@ class TrainConfig:
                               f"{', '.join(HORIZONS)}")
         if self.pose_loss not in POSE_LOSSES:
             raise ConfigError(f"unknown pose_loss {self.pose_loss!r}; valid: {', '.join(POSE_LOSSES)}")
+        if self.hip_loss not in POSE_LOSSES:
+            raise ConfigError(f"unknown hip_loss {self.hip_loss!r}; valid: {', '.join(POSE_LOSSES)}")
+        if self.hip_loss_horizon not in HORIZONS:
+            raise ConfigError(f"unknown hip_loss_horizon {self.hip_loss_horizon!r}; valid: "
+                              f"{', '.join(HORIZONS)}")
         for name in ("multimodal_weight", "multimodal_threshold", "pose_prior_weight",
                      "pose_prior_isolation", "onset_weight", "floor_weight", "explorer_pull_weight",
                      "reach_weight", "endpoint_weight", "hip_final_weight"):

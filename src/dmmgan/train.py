@@ -413,13 +413,10 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
             else:
                 best = losses.best_sample_index(metres.unflatten(-1, (-1, 3)), true_joints[:, :, 1:])
             final = losses.final_sample_index(metres, true_metres)  # (B,) the FDE's choice
-        # Per-feature weights of the pose MSE terms: metres (rescaled) or z-scores (None).
-        variance = stats["pose_std"].pow(2)
-        weights = variance / variance.mean() if cfg.pose_loss == "metric" else None  # (P,)
-        if cfg.pose_loss_horizon != "uniform":
-            frames = losses.horizon_weights(pose.shape[2], cfg.pose_loss_horizon,
-                                            device=pose.device)[:, None]  # (T, 1)
-            weights = frames if weights is None else frames * weights  # (T, P)
+        weights = data_weights(stats["pose_std"], cfg.pose_loss, cfg.pose_loss_horizon,
+                               pose.shape[2])  # (T, P), (P,) or None
+        hip_weights = data_weights(stats["hip_std"], cfg.hip_loss, cfg.hip_loss_horizon,
+                                   pose.shape[2])  # (T, 3), (3,) or None
         rows = torch.arange(batch_size, device=pose.device)
         chosen = critic_choices(trainer)  # (B, k)
         k = chosen.shape[1]
@@ -458,8 +455,9 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
         terms = {
             "best": losses.best_of_n_loss(pose, batch["future_pose"], best, weights),
             # The hip of the best sample, and the hip given the true future pose.
-            "hip": losses.best_of_n_loss(hip, batch["future_hip"], torch.zeros_like(best))
-            + losses.best_of_n_loss(hip, batch["future_hip"], torch.full_like(best, hip.shape[1] - 1)),
+            "hip": losses.best_of_n_loss(hip, batch["future_hip"], torch.zeros_like(best), hip_weights)
+            + losses.best_of_n_loss(hip, batch["future_hip"], torch.full_like(best, hip.shape[1] - 1),
+                                    hip_weights),
             "teacher": losses.teacher_forcing_loss(
                 model.rollout_teacher_forced(batch["observed_pose"], batch["future_pose"], best,
                                              ratio=cfg.teacher_forcing_ratio,
@@ -478,7 +476,8 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
             factors["endpoint"] = cfg.endpoint_weight
         if cfg.hip_final_weight > 0:
             terms["hip_final"] = losses.best_of_n_loss(hip, batch["future_hip"],
-                                                       torch.full_like(best, hip.shape[1] - 2))
+                                                       torch.full_like(best, hip.shape[1] - 2),
+                                                       hip_weights)
             factors["hip_final"] = cfg.hip_final_weight
         if trainer.pool is not None:
             last_pose = batch["observed_pose"][:, -1] * stats["pose_std"] + stats["pose_mean"]  # (B, P)
@@ -540,6 +539,19 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
         terms = {key: value.float() for key, value in terms.items()}
     values = _update(trainer, "generator", terms, factors, trainer.budget_spent())
     return {**values, "critic": critic_loss.item(), "penalty": penalty.item()}
+
+
+def data_weights(std: torch.Tensor, loss: str, horizon: str, frames: int) -> torch.Tensor | None:
+    """The weights of an MSE on z-scores whose features have spread ``std (D,)``: ``"metric"``
+    makes it an MSE in metres (rescaled by the mean variance), ``"paper"`` leaves the z-scores
+    (None); a ``horizon`` other than ``"uniform"`` weighs the frames too. Returns ``(D,)``,
+    ``(frames, D)`` or None."""
+    variance = std.pow(2)
+    weights = variance / variance.mean() if loss == "metric" else None  # (D,)
+    if horizon != "uniform":
+        steps = losses.horizon_weights(frames, horizon, device=std.device)[:, None]  # (T, 1)
+        weights = steps if weights is None else steps * weights  # (T, D)
+    return weights
 
 
 def critic_choices(trainer: Trainer) -> torch.Tensor:
