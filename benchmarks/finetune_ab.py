@@ -13,8 +13,8 @@ without an override, differ only by it (and by their random draws), which two se
 trained runs of an hour do not (session 17: 0.01 m of validation ADE between two runs of one
 config). ``--ema DECAY`` (repeatable) also keeps an exponential moving average of the model's
 weights over the arm's steps and writes it beside ``--out`` as ``OUT-emaDECAY.pt``: the raw and
-the averaged weights of one trajectory, side by side. ``--train-only hip`` freezes the pose
-module, so that arms of the hip losses differ in the hip module alone. Prints JSON: the arm, its settings and
+the averaged weights of one trajectory, side by side. ``--train-only hip`` takes the hip stage's
+steps instead (``train.hip_minutes``): the pose module stays as it is. Prints JSON: the arm, its settings and
 its seconds a step.
 """
 
@@ -34,7 +34,7 @@ from dmmgan.checkpoint import load_checkpoint, load_state, save_checkpoint
 from dmmgan.config import RunConfig
 from dmmgan.data import load_archive
 from dmmgan.protocols import Protocol
-from dmmgan.train import build_trainer, dmmgan_step, make_batch
+from dmmgan.train import build_trainer, dmmgan_step, hip_step, make_batch
 from dmmgan.windows import make_windows
 
 
@@ -52,9 +52,10 @@ def main() -> None:
                         help="reseed the batches' and the steps' random draws (default: the "
                              "config's seed; the normaliser and the pools keep it)")
     parser.add_argument("--train-only", choices=("hip",),
-                        help="train only the hip module: the poses stay those of the checkpoint's "
-                             "model (its average, where the run kept one) and the arm keeps no "
-                             "moving average of its own")
+                        help="take hip-stage steps (dmmgan.train.hip_step, at the rate of "
+                             "--learning-rate): only the hip module learns, on the poses of the "
+                             "checkpoint's model (its average, where the run kept one), and the "
+                             "arm keeps no moving average of its own")
     parser.add_argument("--ema", type=float, action="append", default=[], metavar="DECAY",
                         help="also write the weights' moving average at this decay (repeatable)")
     args = parser.parse_args()
@@ -72,7 +73,7 @@ def main() -> None:
     # A constant rate: the schedule's fraction stays 0 with a budget far beyond these steps.
     config.train.learning_rate, config.train.steps, config.train.num_threads = rate, 10 ** 9, 1
     if args.train_only:
-        config.train.ema_decay = 0.0
+        config.train.ema_decay, config.train.hip_learning_rate = 0.0, rate
     config.train.__post_init__()
     protocol = Protocol.from_dict(content["protocol"])
     windows = make_windows(archive, protocol, "train", config.split)
@@ -81,11 +82,8 @@ def main() -> None:
     if any(not torch.allclose(torch.as_tensor(trainer.normalizer.to_arrays()[k]), v)
            for k, v in saved_stats.items()):
         raise SystemExit("the rebuilt normaliser differs from the checkpoint's")
-    if args.train_only:
-        # The model that predicts, and its pose module frozen: only the hip module learns.
+    if args.train_only:  # the model that predicts
         load_state(trainer.model, content["model"], what="model", path=args.checkpoint)
-        for parameter in trainer.model.pose_module.parameters():
-            parameter.requires_grad_(False)
     else:
         trainer.load_weights(content, args.checkpoint)
     load_state(trainer.critic, content["critic"], what="critic", path=args.checkpoint)
@@ -98,9 +96,10 @@ def main() -> None:
     trainer.critic.train()
     averages = {decay: AveragedModel(trainer.model, multi_avg_fn=get_ema_multi_avg_fn(decay))
                 for decay in args.ema}
+    step = hip_step if args.train_only else dmmgan_step
     start = time.monotonic()
     for _ in range(args.steps):
-        dmmgan_step(trainer, make_batch(trainer, windows))
+        step(trainer, make_batch(trainer, windows))
         trainer.update_average()
         trainer.state.step += 1
         for average in averages.values():

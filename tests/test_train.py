@@ -491,6 +491,71 @@ def test_hip_loss_in_metres_weighs_each_coordinate_by_its_variance(synthetic_arc
         RunConfig.from_dict({"train": {"hip_loss_horizon": "late"}})
 
 
+def test_the_hip_stage_trains_the_hip_module_alone_after_the_budget(tmp_path, tiny_config_path,
+                                                                    synthetic_archive):
+    from dmmgan.train import TrainState, Trainer, training_stage
+
+    config = RunConfig.from_file(tiny_config_path)
+    config.train.ema_decay, config.train.hip_minutes, config.train.floor_weight = 0.9, 0.01, 1.0
+    out = tmp_path / "run"
+    train(config, archive=synthetic_archive, protocol=get_protocol("dmmgan"), out=out, steps=2,
+          progress=False)
+    logged = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    main_rows = [row for row in logged if "critic" in row]
+    hip_rows = [row for row in logged if "critic" not in row and "hip" in row]
+    assert [row["step"] for row in main_rows] == [1, 2]
+    # 0.6 s of hip-only steps after step 2: their losses are the hip terms and the floor's.
+    assert hip_rows and all(row["step"] > 2 for row in hip_rows)
+    assert set(hip_rows[0]) == {"step", "elapsed", "loss", "hip", "floor"}
+    last = load_checkpoint(out / "last.pt")
+    state = last["state"]
+    assert state["step"] == hip_rows[-1]["step"]
+    assert state["hip_from"] == pytest.approx(main_rows[-1]["elapsed"], abs=0.01)
+    assert state["elapsed"] >= state["hip_from"] + 0.6
+    # The poses of step 2's average are the trained poses now, and the critic did not move.
+    from dmmgan.train import restore_trainer
+    trainer = restore_trainer(out / "last.pt", synthetic_archive)
+    for (name, trained), averaged in zip(trainer.model.pose_module.state_dict().items(),
+                                         trainer.average.module.pose_module.state_dict().values()):
+        torch.testing.assert_close(trained, averaged, msg=name)
+    assert training_stage(trainer) is None
+    # The stages by the clock and the step count.
+    trainer.state = TrainState(step=1, elapsed=0.0)
+    assert training_stage(trainer) == "main"
+    trainer.state = TrainState(step=2, elapsed=5.0)
+    assert training_stage(trainer) == "hip"  # it begins now
+    trainer.state = TrainState(step=9, elapsed=4.5, hip_from=4.0)
+    assert training_stage(trainer) == "hip"
+    trainer.state = TrainState(step=9, elapsed=4.7, hip_from=4.0)
+    assert training_stage(trainer) is None  # 0.6 s of the stage are spent
+    trainer.config.train.hip_minutes = 0.0
+    trainer.state = TrainState(step=2, elapsed=5.0)
+    assert training_stage(trainer) is None
+    with pytest.raises(ConfigError, match="hip_minutes trains DMMGAN's hip module"):
+        RunConfig.from_dict({"train": {"method": "dlow", "hip_minutes": 1.0}})
+    with pytest.raises(ConfigError, match="hip_learning_rate must be > 0"):
+        RunConfig.from_dict({"train": {"hip_learning_rate": 0.0}})
+
+
+def test_a_hip_step_moves_the_hip_module_only(synthetic_archive):
+    from dmmgan.train import build_trainer, hip_step, make_batch
+
+    protocol = get_protocol("dmmgan")
+    windows = make_windows(synthetic_archive, protocol, "train")
+    config = RunConfig.from_dict({"train": {"batch_size": 8, "multimodal_pool": 2000,
+                                            "hip_final_weight": 1.0}})
+    trainer = build_trainer(config, protocol, synthetic_archive, windows)
+    before = {name: value.clone() for name, value in trainer.model.state_dict().items()}
+    critic = {name: value.clone() for name, value in trainer.critic.state_dict().items()}
+    values = hip_step(trainer, make_batch(trainer, windows))
+    assert set(values) == {"loss", "hip", "hip_final"} and values["hip"] > 0
+    moved = {name.split(".")[0] for name, value in trainer.model.state_dict().items()
+             if not torch.equal(value, before[name])}
+    assert moved == {"hip_module"}
+    assert all(torch.equal(value, critic[name]) for name, value in trainer.critic.state_dict().items())
+    assert trainer.optimizers["generator"].param_groups[0]["lr"] == config.train.hip_learning_rate
+
+
 def test_reach_prior_in_a_step_spares_most_true_futures(synthetic_archive):
     from dmmgan.losses import reach_distances
     from dmmgan.representation import pose_vectors

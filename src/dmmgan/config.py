@@ -98,6 +98,13 @@ class TrainConfig:
     # variance, so their size stays that of a z-score MSE), as the trajectory metrics measure
     # it (session 33).
     hip_loss: str = "paper"
+    # > 0: after the budget (steps, minutes), the hip module alone trains for this many minutes
+    # more (train.hip_step), at hip_learning_rate, on the poses of the model that predicts (the
+    # weights' moving average where there is one), frozen; the critic rests (session 33). The
+    # hip module, which learns from poses that move while they train, still gains from steps
+    # when the poses have stopped. 0: off (the paper trains every module to the end).
+    hip_minutes: float = 0.0
+    hip_learning_rate: float = 5e-4
     # How the future frames weigh in the hip MSE terms, as pose_loss_horizon for the poses.
     hip_loss_horizon: str = "uniform"
     teacher_forcing_weight: float = 0.5
@@ -283,6 +290,13 @@ class TrainConfig:
             raise ConfigError(f"train.similarity_samples must be >= 0, got {self.similarity_samples}")
         if self.minutes < 0:
             raise ConfigError(f"train.minutes must be >= 0, got {self.minutes}")
+        if self.hip_minutes < 0:
+            raise ConfigError(f"train.hip_minutes must be >= 0, got {self.hip_minutes}")
+        if self.hip_minutes and self.method != "dmmgan":
+            raise ConfigError(f"train.hip_minutes trains DMMGAN's hip module; method "
+                              f"{self.method!r} has none")
+        if self.hip_learning_rate <= 0:
+            raise ConfigError(f"train.hip_learning_rate must be > 0, got {self.hip_learning_rate}")
         if not 0.0 <= self.teacher_forcing_ratio <= 1.0:
             raise ConfigError(f"train.teacher_forcing_ratio must be in [0, 1], got "
                               f"{self.teacher_forcing_ratio}")

@@ -79,10 +79,12 @@ class TrainState:
     processes: int = 1  # a resumed run needs as many
     device: str = "cpu"  # the device kind and precision it ran with, for the record
     precision: str = "fp32"
+    hip_from: float | None = None  # the elapsed seconds at which the hip stage began
 
     def to_dict(self) -> dict:
         return {"step": self.step, "elapsed": self.elapsed, "best_score": self.best_score,
-                "processes": self.processes, "device": self.device, "precision": self.precision}
+                "processes": self.processes, "device": self.device, "precision": self.precision,
+                "hip_from": self.hip_from}
 
 
 @dataclass
@@ -374,10 +376,10 @@ def make_batch(trainer: Trainer, windows: WindowSet) -> dict[str, torch.Tensor]:
 
 
 def _update(trainer: Trainer, name: str, terms: dict[str, torch.Tensor], weights: dict[str, float],
-            fraction: float) -> dict[str, float]:
+            fraction: float, rate: float | None = None) -> dict[str, float]:
     """Backpropagate ``sum(weights * terms)``, average the gradients over the processes, and
-    step optimizer ``name`` at the learning rate decayed linearly to 10% at ``fraction = 1`` of
-    its budget. Returns this process's losses."""
+    step optimizer ``name`` at ``rate``, by default the learning rate decayed linearly to 10% at
+    ``fraction = 1`` of its budget. Returns this process's losses."""
     cfg, optimizer = trainer.config.train, trainer.optimizers[name]
     total = sum(weights[key] * value for key, value in terms.items())
     total.backward()
@@ -385,7 +387,7 @@ def _update(trainer: Trainer, name: str, terms: dict[str, torch.Tensor], weights
     average_gradients(parameters, trainer.processes)
     torch.nn.utils.clip_grad_norm_(parameters, cfg.gradient_clip)
     for group in optimizer.param_groups:
-        group["lr"] = cfg.learning_rate * (1.0 - 0.9 * fraction)
+        group["lr"] = cfg.learning_rate * (1.0 - 0.9 * fraction) if rate is None else rate
     optimizer.step()
     return {"loss": total.item(), **{key: value.item() for key, value in terms.items()}}
 
@@ -406,13 +408,7 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
         pose = model.pose_module(batch["observed_pose"], batch["observed_hip"]).float()  # (B, N, T, P)
         metres = pose * stats["pose_std"] + stats["pose_mean"]  # (B, N, T, P)
         true_joints = batch["future_joints"]  # (B, T, J, 3)
-        true_metres = true_joints[:, :, 1:].flatten(2)  # (B, T, P)
-        with torch.no_grad():
-            if cfg.pose_loss == "metric":
-                best = losses.metric_distance(metres, true_metres[:, None]).argmin(dim=1)  # (B,)
-            else:
-                best = losses.best_sample_index(metres.unflatten(-1, (-1, 3)), true_joints[:, :, 1:])
-            final = losses.final_sample_index(metres, true_metres)  # (B,) the FDE's choice
+        best, final = best_and_final(cfg, metres, true_joints)  # (B,), (B,)
         weights = data_weights(stats["pose_std"], cfg.pose_loss, cfg.pose_loss_horizon,
                                pose.shape[2])  # (T, P), (P,) or None
         hip_weights = data_weights(stats["hip_std"], cfg.hip_loss, cfg.hip_loss_horizon,
@@ -539,6 +535,71 @@ def dmmgan_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, f
         terms = {key: value.float() for key, value in terms.items()}
     values = _update(trainer, "generator", terms, factors, trainer.budget_spent())
     return {**values, "critic": critic_loss.item(), "penalty": penalty.item()}
+
+
+def best_and_final(cfg: TrainConfig, metres: torch.Tensor,
+                   true_joints: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Gamma, the sample nearest the truth (by the metric's distance under ``pose_loss =
+    "metric"``, else the paper's summed per-joint distance), and the FDE's sample, nearest at
+    the last frame: ``(B,)`` long each, of ``metres (B, N, T, P)`` and ``true_joints (B, T, J,
+    3)``, hip-relative (root row zero)."""
+    true_metres = true_joints[:, :, 1:].flatten(2)  # (B, T, P)
+    with torch.no_grad():
+        if cfg.pose_loss == "metric":
+            best = losses.metric_distance(metres, true_metres[:, None]).argmin(dim=1)
+        else:
+            best = losses.best_sample_index(metres.unflatten(-1, (-1, 3)), true_joints[:, :, 1:])
+        return best, losses.final_sample_index(metres, true_metres)
+
+
+def hip_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+    """The hip stage (``train.hip_minutes``): one update of the hip module alone, on the poses
+    of the model that predicts, frozen, at ``train.hip_learning_rate``; the critic rests. The
+    hip terms are the main stage's: Gamma's hip and the hip given the true future pose (and the
+    FDE's sample's under ``hip_final_weight``), and the floor prior on Gamma. Returns the
+    losses."""
+    cfg, model, stats = trainer.config.train, trainer.model, trainer.predictor.stats
+    if trainer.average is not None:
+        # The trained poses become the averaged ones and stay so (the average of a constant).
+        model.pose_module.load_state_dict(trainer.average.module.pose_module.state_dict())
+    model.pose_module.eval()  # the poses as the model predicts them, without dropout
+    trainer.optimizers["generator"].zero_grad(set_to_none=True)
+    with trainer.autocast():
+        with torch.no_grad():
+            pose = model.pose_module(batch["observed_pose"], batch["observed_hip"]).float()  # (B, N, T, P)
+        metres = pose * stats["pose_std"] + stats["pose_mean"]  # (B, N, T, P)
+        best, final = best_and_final(cfg, metres, batch["future_joints"])  # (B,), (B,)
+        rows = torch.arange(pose.shape[0], device=pose.device)
+        predicted = [pose[rows, best], *([pose[rows, final]] if cfg.hip_final_weight > 0 else []),
+                     batch["future_pose"]]
+        hip = model.predict_hip(batch["observed_hip"], torch.stack(predicted, 1)).float()  # (B, 2 + f, T, 3)
+        weights = data_weights(stats["hip_std"], cfg.hip_loss, cfg.hip_loss_horizon, pose.shape[2])
+        last = torch.full_like(best, hip.shape[1] - 1)
+        terms = {"hip": losses.best_of_n_loss(hip, batch["future_hip"], torch.zeros_like(best), weights)
+                 + losses.best_of_n_loss(hip, batch["future_hip"], last, weights)}
+        factors = {"hip": cfg.hip_weight}
+        if cfg.hip_final_weight > 0:
+            terms["hip_final"] = losses.best_of_n_loss(hip, batch["future_hip"], last - 1, weights)
+            factors["hip_final"] = cfg.hip_final_weight
+        if trainer.floor_margin is not None:
+            hip_height = hip[:, :1, :, 2] * stats["hip_std"][2] + stats["hip_mean"][2]  # (B, 1, T)
+            terms["floor"] = losses.floor_loss(hip_height, metres[rows, best][:, None, :, 2::3],
+                                               batch["floor"], margin=trainer.floor_margin)
+            factors["floor"] = cfg.floor_weight
+        terms = {key: value.float() for key, value in terms.items()}
+    return _update(trainer, "generator", terms, factors, 1.0, rate=cfg.hip_learning_rate)
+
+
+def training_stage(trainer: Trainer) -> str | None:
+    """The stage the next step belongs to: ``"main"``, every module within ``train.steps`` and
+    ``train.minutes``; then ``"hip"``, the hip module alone for ``train.hip_minutes``; or None
+    where training is done."""
+    cfg, state = trainer.config.train, trainer.state
+    main_left = state.step < cfg.steps and not (cfg.minutes and state.elapsed >= 60 * cfg.minutes)
+    if main_left and state.hip_from is None:
+        return "main"
+    start = state.elapsed if state.hip_from is None else state.hip_from
+    return "hip" if cfg.hip_minutes and state.elapsed < start + 60 * cfg.hip_minutes else None
 
 
 def data_weights(std: torch.Tensor, loss: str, horizon: str, frames: int) -> torch.Tensor | None:
@@ -849,10 +910,10 @@ def _train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoc
             total=cfg.steps, initial=trainer.state.step,
             desc=f"train {cfg.variant if cfg.method == 'dmmgan' else cfg.method}",
             disable=not progress) as bar:
-        while trainer.state.step < cfg.steps:
-            if cfg.minutes and trainer.state.elapsed >= 60 * cfg.minutes:
-                break
-            values = step_fn(trainer, make_batch(trainer, train_windows))
+        while (stage := training_stage(trainer)) is not None:
+            if stage == "hip" and trainer.state.hip_from is None:
+                trainer.state.hip_from = trainer.state.elapsed
+            values = (step_fn if stage == "main" else hip_step)(trainer, make_batch(trainer, train_windows))
             # The whole batch's losses in every process, so all stop together on a bad one.
             values = average_values(values, processes, device)
             if not all(math.isfinite(value) for value in values.values()):
@@ -871,7 +932,7 @@ def _train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoc
                                       **{k: round(v, 5) for k, v in values.items()}}) + "\n")
                 log.flush()
                 bar.set_postfix({k: f"{v:.3f}" for k, v in list(values.items())[1:4]})
-            finished = step >= cfg.steps or (cfg.minutes and trainer.state.elapsed >= 60 * cfg.minutes)
+            finished = training_stage(trainer) is None
             if (main and validates and (step % cfg.validate_every == 0 or finished)
                     and step > first_scored_step(trainer)):
                 report = validate(trainer, val_windows, reference)
