@@ -519,6 +519,12 @@ def test_the_hip_stage_trains_the_hip_module_alone_after_the_budget(tmp_path, ti
                                          trainer.average.module.pose_module.state_dict().values()):
         torch.testing.assert_close(trained, averaged, msg=name)
     assert training_stage(trainer) is None
+    # Resumed with a longer stage, the finished run goes on with it, from where it stopped.
+    train(None, archive=synthetic_archive, protocol=get_protocol("dmmgan"), out=out, resume=True,
+          hip_minutes=0.02, progress=False)
+    resumed = load_checkpoint(out / "last.pt")["state"]
+    assert resumed["hip_from"] == state["hip_from"] and resumed["step"] > state["step"]
+    assert resumed["elapsed"] >= state["hip_from"] + 1.2
     # The stages by the clock and the step count.
     trainer.state = TrainState(step=1, elapsed=0.0)
     assert training_stage(trainer) == "main"

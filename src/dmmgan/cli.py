@@ -229,7 +229,7 @@ def _train(args: argparse.Namespace) -> None:
     if args.resume and (args.config or args.method or args.variant or args.seed is not None
                         or args.protocol is not None):
         raise SystemExit("dmmgan train: a resumed run keeps its saved config and protocol; only "
-                         "--steps and --minutes may change")
+                         "--steps, --minutes and --hip-minutes may change")
     config = None
     if not args.resume:
         config = RunConfig.load(args.config, method=args.method, variant=args.variant,
@@ -238,7 +238,7 @@ def _train(args: argparse.Namespace) -> None:
     protocol = get_protocol(args.protocol or dataset_for(archive.skeleton).protocol)
     best = train(config, archive=archive, protocol=protocol, out=args.out,
                  resume=args.resume, steps=args.steps, minutes=args.minutes,
-                 overwrite=args.overwrite, device=args.device, precision=args.precision)
+                 hip_minutes=args.hip_minutes, overwrite=args.overwrite, device=args.device, precision=args.precision)
     if Processes.from_environment().is_main:
         print(f"best checkpoint: {best}")
 
@@ -498,6 +498,9 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--config", help="a TOML file with [model], [train] and [split] tables")
     train.add_argument("--steps", type=int, help="training steps (default: the config's)")
     train.add_argument("--minutes", type=float, help="stop after this many minutes of training")
+    train.add_argument("--hip-minutes", type=float,
+                       help="then train the hip module alone for this many minutes more (default: "
+                            "the config's train.hip_minutes)")
     train.add_argument("--seed", type=int, help="the run's random seed (default: the config's, 0)")
     train.add_argument("--resume", action="store_true", help="continue the run in --out")
     train.add_argument("--overwrite", action="store_true",

@@ -819,11 +819,13 @@ RUN_ARTEFACTS = ("last.pt", "best.pt", "metrics.jsonl", "config.toml")
 
 def train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protocol,
           out: str | Path, resume: bool = False, steps: int | None = None,
-          minutes: float | None = None, progress: bool = True, overwrite: bool = False,
-          device: str | torch.device = "cpu", precision: str = "fp32") -> Path:
+          minutes: float | None = None, hip_minutes: float | None = None, progress: bool = True,
+          overwrite: bool = False, device: str | torch.device = "cpu",
+          precision: str = "fp32") -> Path:
     """Train (or resume) a run in folder ``out``; returns the path of ``best.pt``.
 
-    ``steps`` and ``minutes``, when given, replace the config's budget. With ``resume``, the
+    ``steps``, ``minutes`` and ``hip_minutes``, when given, replace the config's budget (a
+    finished run resumed with more ``hip_minutes`` goes on with its hip stage). With ``resume``, the
     config and protocol saved in ``out/last.pt`` are used (pass ``config=None``), and only the
     budget may change. A new run refuses a folder with an earlier run's files unless
     ``overwrite``, which deletes them first. Training stops with a :class:`FloatingPointError`
@@ -845,7 +847,8 @@ def train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoco
     joined = processes.start(device)
     try:
         return _train(config, archive=archive, protocol=protocol, out=Path(out), resume=resume,
-                      steps=steps, minutes=minutes, progress=progress and processes.is_main,
+                      steps=steps, minutes=minutes, hip_minutes=hip_minutes,
+                      progress=progress and processes.is_main,
                       overwrite=overwrite, device=device, precision=check_precision(precision),
                       processes=processes)
     finally:
@@ -854,7 +857,8 @@ def train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoco
 
 
 def _train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protocol, out: Path,
-           resume: bool, steps: int | None, minutes: float | None, progress: bool,
+           resume: bool, steps: int | None, minutes: float | None, hip_minutes: float | None,
+           progress: bool,
            overwrite: bool, device: torch.device, precision: str, processes: Processes) -> Path:
     last, best = out / "last.pt", out / "best.pt"
     main = processes.is_main
@@ -890,6 +894,7 @@ def _train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoc
     cfg = trainer.config.train
     cfg.steps = cfg.steps if steps is None else steps
     cfg.minutes = cfg.minutes if minutes is None else minutes
+    cfg.hip_minutes = cfg.hip_minutes if hip_minutes is None else hip_minutes
     cfg.__post_init__()
     # The training poses that the realism-aware model choice measures against (rank 0 validates).
     reference = realism_reference(train_windows) if cfg.select_implausible and main else None
