@@ -799,11 +799,17 @@ def test_a_run_with_no_validation_trains_on_every_frame_and_keeps_its_last_step(
     assert best["data"]["fingerprint"] == every_frame.fingerprint  # the tails trained too
     for name, value in last["model"].items():
         assert torch.equal(best["model"][name], value), name
+    # Resumed with a hip stage, best.pt becomes the stage's last step.
+    train(None, archive=synthetic_archive, protocol=get_protocol("dmmgan"), out=out, resume=True,
+          hip_minutes=0.01, progress=False)
+    best, last = load_checkpoint(out / "best.pt"), load_checkpoint(out / "last.pt")
+    assert best["state"]["step"] == last["state"]["step"] > 3
+    staged = best["state"]["step"]
     config.train.select_implausible = 0.05  # chooses on validation, which there is none of
     with pytest.raises(ValueError, match="holds none out"):
         train(config, archive=synthetic_archive, protocol=get_protocol("dmmgan"), out=out,
               steps=1, progress=False, overwrite=True)
-    assert load_checkpoint(out / "best.pt")["state"]["step"] == 3  # refused before --overwrite deleted
+    assert load_checkpoint(out / "best.pt")["state"]["step"] == staged  # refused before --overwrite deleted
 
 
 def test_model_choice_by_realism_needs_a_protocol_that_reaches_2_s(tmp_path, tiny_config_path,

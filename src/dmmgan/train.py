@@ -959,7 +959,7 @@ def _train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoc
                     save_checkpoint(last, trainer.payload(with_training_state=True,
                                                           rng_states=rng_states))
             bar.update(1)
-    if main and not best.exists():
+    if main and (not best.exists() or not validates):  # without validation: the last step's
         if cfg.select_implausible:
             warnings.warn(f"at every validation step one sample was implausible in more than "
                           f"train.select_implausible = {cfg.select_implausible} of the windows "
