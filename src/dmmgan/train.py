@@ -556,8 +556,9 @@ def hip_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, floa
     """The hip stage (``train.hip_minutes``): one update of the hip module alone, on the poses
     of the model that predicts, frozen, at ``train.hip_learning_rate``; the critic rests. The
     hip terms are the main stage's: Gamma's hip and the hip given the true future pose (and the
-    FDE's sample's under ``hip_final_weight``), and the floor prior on Gamma. Returns the
-    losses."""
+    FDE's sample's under ``hip_final_weight``), and the floor prior on the hips of Gamma and of
+    ``critic_samples`` random samples, as the main stage has it, so that every sample's hip
+    keeps its body on the floor. Returns the losses."""
     cfg, model, stats = trainer.config.train, trainer.model, trainer.predictor.stats
     if trainer.average is not None:
         # The trained poses become the averaged ones and stay so (the average of a constant).
@@ -570,9 +571,12 @@ def hip_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, floa
         metres = pose * stats["pose_std"] + stats["pose_mean"]  # (B, N, T, P)
         best, final = best_and_final(cfg, metres, batch["future_joints"])  # (B,), (B,)
         rows = torch.arange(pose.shape[0], device=pose.device)
-        predicted = [pose[rows, best], *([pose[rows, final]] if cfg.hip_final_weight > 0 else []),
-                     batch["future_pose"]]
-        hip = model.predict_hip(batch["observed_hip"], torch.stack(predicted, 1)).float()  # (B, 2 + f, T, 3)
+        chosen = critic_choices(trainer)  # (B, k)
+        k = chosen.shape[1]
+        predicted = [pose[rows, best][:, None], pose[rows[:, None], chosen],
+                     *([pose[rows, final][:, None]] if cfg.hip_final_weight > 0 else []),
+                     batch["future_pose"][:, None]]
+        hip = model.predict_hip(batch["observed_hip"], torch.cat(predicted, 1)).float()  # (B, 2 + k + f, T, 3)
         weights = data_weights(stats["hip_std"], cfg.hip_loss, cfg.hip_loss_horizon, pose.shape[2])
         last = torch.full_like(best, hip.shape[1] - 1)
         terms = {"hip": losses.best_of_n_loss(hip, batch["future_hip"], torch.zeros_like(best), weights)
@@ -582,9 +586,10 @@ def hip_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, floa
             terms["hip_final"] = losses.best_of_n_loss(hip, batch["future_hip"], last - 1, weights)
             factors["hip_final"] = cfg.hip_final_weight
         if trainer.floor_margin is not None:
-            hip_height = hip[:, :1, :, 2] * stats["hip_std"][2] + stats["hip_mean"][2]  # (B, 1, T)
-            terms["floor"] = losses.floor_loss(hip_height, metres[rows, best][:, None, :, 2::3],
-                                               batch["floor"], margin=trainer.floor_margin)
+            hip_height = hip[:, :1 + k, :, 2] * stats["hip_std"][2] + stats["hip_mean"][2]  # (B, 1 + k, T)
+            pose_height = torch.cat([metres[rows, best][:, None], metres[rows[:, None], chosen]], 1)[..., 2::3]
+            terms["floor"] = losses.floor_loss(hip_height, pose_height, batch["floor"],
+                                               margin=trainer.floor_margin)
             factors["floor"] = cfg.floor_weight
         terms = {key: value.float() for key, value in terms.items()}
     return _update(trainer, "generator", terms, factors, 1.0, rate=cfg.hip_learning_rate)
