@@ -543,6 +543,23 @@ def test_the_hip_stage_trains_the_hip_module_alone_after_the_budget(tmp_path, ti
         RunConfig.from_dict({"train": {"hip_learning_rate": 0.0}})
 
 
+
+def test_the_cli_resumes_a_finished_run_with_a_hip_stage_and_refuses_a_negative_one(tmp_path, tiny_config_path,
+                                                                                   capsys):
+    from dmmgan.cli import main
+
+    out = tmp_path / "run"
+    base = ["train", "--data", "synthetic", "--out", str(out)]
+    main([*base, "--config", str(tiny_config_path), "--steps", "2"])
+    before = load_checkpoint(out / "last.pt")["state"]
+    assert before["step"] == 2 and before["hip_from"] is None
+    with pytest.raises(SystemExit) as refused:
+        main([*base, "--resume", "--hip-minutes", "-1"])
+    assert refused.value.code != 0 and "hip_minutes must be >= 0" in capsys.readouterr().err
+    main([*base, "--resume", "--hip-minutes", "0.005"])  # 0.3 s of the hip stage
+    after = load_checkpoint(out / "last.pt")["state"]
+    assert after["step"] > 2 and after["hip_from"] is not None
+
 def test_a_hip_step_moves_the_hip_module_only(synthetic_archive):
     from dmmgan.train import build_trainer, hip_step, make_batch
 
