@@ -512,6 +512,14 @@ def test_the_hip_stage_trains_the_hip_module_alone_after_the_budget(tmp_path, ti
     assert state["step"] == hip_rows[-1]["step"]
     assert state["hip_from"] == pytest.approx(main_rows[-1]["elapsed"], abs=0.01)
     assert state["elapsed"] >= state["hip_from"] + 0.6
+    # main.pt is step 2's model, the one the stage began from: its hip module is not the stage's.
+    before = load_checkpoint(out / "main.pt")
+    assert before["state"]["step"] == 2 and before["state"]["hip_from"] == state["hip_from"]
+    assert any(not torch.equal(before["model"][name], value) for name, value in last["model"].items()
+               if name.startswith("hip_module."))
+    for name, value in last["model"].items():
+        if name.startswith("pose_module."):
+            torch.testing.assert_close(before["model"][name], value, msg=name)
     # The poses of step 2's average are the trained poses now, and the critic did not move.
     from dmmgan.train import restore_trainer
     trainer = restore_trainer(out / "last.pt", synthetic_archive)

@@ -923,6 +923,8 @@ def _train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protoc
         while (stage := training_stage(trainer)) is not None:
             if stage == "hip" and trainer.state.hip_from is None:
                 trainer.state.hip_from = trainer.state.elapsed
+                if main:  # the model as the main stage left it, to set beside the stage's
+                    save_checkpoint(out / "main.pt", trainer.payload(with_training_state=False))
             values = (step_fn if stage == "main" else hip_step)(trainer, make_batch(trainer, train_windows))
             # The whole batch's losses in every process, so all stop together on a bad one.
             values = average_values(values, processes, device)
