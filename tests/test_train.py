@@ -551,7 +551,6 @@ def test_the_hip_stage_trains_the_hip_module_alone_after_the_budget(tmp_path, ti
         RunConfig.from_dict({"train": {"hip_learning_rate": 0.0}})
 
 
-
 def test_the_cli_resumes_a_finished_run_with_a_hip_stage_and_refuses_a_negative_one(tmp_path, tiny_config_path,
                                                                                    capsys):
     from dmmgan.cli import main
@@ -567,6 +566,11 @@ def test_the_cli_resumes_a_finished_run_with_a_hip_stage_and_refuses_a_negative_
     main([*base, "--resume", "--hip-minutes", "0.005"])  # 0.3 s of the hip stage
     after = load_checkpoint(out / "last.pt")["state"]
     assert after["step"] > 2 and after["hip_from"] is not None
+    # The stage began on resume: main.pt is step 2's model. A new run over the folder removes it.
+    assert load_checkpoint(out / "main.pt")["state"]["step"] == 2
+    main([*base, "--config", str(tiny_config_path), "--steps", "1", "--overwrite"])
+    assert not (out / "main.pt").exists()
+
 
 def test_a_hip_step_moves_the_hip_module_only(synthetic_archive):
     from dmmgan.train import build_trainer, hip_step, make_batch

@@ -819,7 +819,7 @@ def may_be_best(report: dict[str, Any], select_implausible: float) -> bool:
 
 
 # What a run folder holds; a new run refuses a folder that holds any of them.
-RUN_ARTEFACTS = ("last.pt", "best.pt", "metrics.jsonl", "config.toml")
+RUN_ARTEFACTS = ("last.pt", "best.pt", "main.pt", "metrics.jsonl", "config.toml")
 
 
 def train(config: RunConfig | None, *, archive: MotionArchive, protocol: Protocol,
