@@ -367,3 +367,48 @@ def test_the_generator_bank_rolls_out_under_bf16_autocast_close_to_fp32() -> Non
     torch.testing.assert_close(rounded.float(), exact, atol=0.1, rtol=0.05)
     rounded.float().sum().backward()
     assert bank.weight_hh.grad is not None and torch.isfinite(bank.weight_hh.grad).all()
+
+
+def test_the_bank_keeps_its_bone_row_weights_for_predictions_until_a_tensor_they_read_changes(
+        skeleton_15) -> None:
+    config = tiny_config(num_joints=15, num_samples=3, parents=skeleton_15.parents,
+                         share_generators=False)
+    model, other = DMMGAN(config).eval(), DMMGAN(config).eval()
+    stats = {"pose_mean": torch.zeros(config.pose_dim), "pose_std": torch.full((config.pose_dim,), 0.2)}
+    model.use_statistics(stats)
+    other.use_statistics(stats)
+    bank = model.pose_module.bank
+    obs_pose, obs_hip = observed(config, 2)
+
+    model(obs_pose, obs_hip)  # with autograd on, nothing is kept
+    assert bank._bone_rows is None
+
+    def fresh() -> torch.Tensor:  # the weights computed anew
+        saved, bank._bone_rows = bank._bone_rows, None
+        with torch.inference_mode():
+            pose, _ = model(obs_pose, obs_hip)
+        bank._bone_rows = saved
+        return pose
+
+    with torch.inference_mode():
+        first, _ = model(obs_pose, obs_hip)
+        kept = bank._bone_rows
+        second, _ = model(obs_pose, obs_hip)
+    assert kept is not None and bank._bone_rows is kept
+    assert torch.equal(first, second) and torch.equal(first, fresh())
+
+    def changed(change) -> None:
+        with torch.no_grad():
+            change()
+        with torch.inference_mode():
+            pose, _ = model(obs_pose, obs_hip)
+        assert bank._bone_rows is not kept and torch.equal(pose, fresh())
+        assert not torch.equal(pose, first)
+
+    changed(lambda: bank.head_bias.add_(0.1))  # an optimiser's step
+    kept = bank._bone_rows
+    changed(lambda: model.load_state_dict(other.state_dict()))
+    kept = bank._bone_rows
+    changed(lambda: model.use_statistics({**stats, "pose_std": torch.full((config.pose_dim,), 0.3)}))
+    kept = bank._bone_rows
+    changed(lambda: model.to(torch.float64).to(torch.float32))  # new tensors, same values

@@ -333,29 +333,31 @@ class BodyProjection(nn.Module):
         """Bones in metres, flat rows ``(..., P)`` -> the normalised poses ``(..., P)``."""
         return torch.addcmul(self.offset, bones @ self.to_joints, self.inverse_std)
 
-    def in_bone_rows(self, input_weight: Tensor, head_weight: Tensor, head_bias: Tensor,
-                     start: Tensor, teacher: Tensor | None, lengths: Tensor
-                     ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor | None,
-                                Callable[[Tensor], Tensor]]:
-        """A roll-out's terms on normalised poses -> the same terms on bone rows: ``(centre,
-        input_weight, head_weight, head_bias, start, teacher, rescale)``.
+    def in_bone_rows(self, input_weight: Tensor, head_weight: Tensor, head_bias: Tensor
+                     ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """A roll-out's weights on normalised poses -> the same weights on bone rows:
+        ``(centre, input_weight, head_weight, head_bias)``.
 
         The step reads the previous pose through ``input_weight (..., P, G)`` (a right-hand
         factor), and adds ``h @ head_weight + head_bias`` to it (``(..., H, P)``, ``(..., 1,
-        P)``); ``start (..., M, P)`` is the first step's pose, ``teacher (..., M, T, P)`` the
-        poses teacher forcing feeds (or ``None``). The bone rows' step reads ``(bones - centre)
-        @ input_weight``: ``centre (P,)`` is the bone rows of the mean pose, so that ``pose =
-        ((bones - centre) @ to_joints) * inverse_std`` and ``pose @ W = (bones - centre) @
-        (to_joints @ diag(inverse_std) @ W)``. Centred, the product's input is as small as the
-        z-scores: with the mean folded into a constant instead, bfloat16's rounding of the two
-        large terms that cancel moved the first step's critic loss by 10%
-        (tests/test_devices.py). A pose change ``d`` is the bone change ``(d * std) @
-        to_bones``; ``rescale`` (:meth:`rescale` onto ``lengths (..., J-1)``) is the step's
-        projection.
+        P)``). The bone rows' step reads ``(bones - centre) @ input_weight``: ``centre (P,)``
+        is the bone rows of the mean pose, so that ``pose = ((bones - centre) @ to_joints) *
+        inverse_std`` and ``pose @ W = (bones - centre) @ (to_joints @ diag(inverse_std) @
+        W)``. Centred, the product's input is as small as the z-scores: with the mean folded
+        into a constant instead, bfloat16's rounding of the two large terms that cancel moved
+        the first step's critic loss by 10% (tests/test_devices.py). A pose change ``d`` is the
+        bone change ``(d * std) @ to_bones``. The roll-out's first pose and teacher poses go
+        through :meth:`bone_rows`, and :meth:`rescale` is its projection.
         """
         return (self.mean @ self.to_bones, self.to_joints @ (self.inverse_std[:, None] * input_weight),
-                (head_weight * self.std) @ self.to_bones, (head_bias * self.std) @ self.to_bones,
-                self.bone_rows(start), None if teacher is None else self.bone_rows(teacher),
+                (head_weight * self.std) @ self.to_bones, (head_bias * self.std) @ self.to_bones)
+
+    def bone_row_inputs(self, start: Tensor, teacher: Tensor | None, lengths: Tensor
+                        ) -> tuple[Tensor, Tensor | None, Callable[[Tensor], Tensor]]:
+        """A roll-out's first pose ``start (..., M, P)`` and teacher poses ``teacher (..., M,
+        T, P)`` (or ``None``) as bone rows, and its projection onto ``lengths (..., M, J-1)``
+        (:meth:`rescale`), for the weights of :meth:`in_bone_rows`."""
+        return (self.bone_rows(start), None if teacher is None else self.bone_rows(teacher),
                 self.rescale(lengths))
 
     def rescale(self, lengths: Tensor) -> Callable[[Tensor], Tensor]:
@@ -416,10 +418,10 @@ class PoseGenerator(nn.Module):
         project = None
         centre = None
         if projection is not None:  # the steps carry bone rows in metres (BodyProjection)
-            centre, pose_weight, head_weight, head_bias, previous, teacher, project = (
-                projection.in_bone_rows(pose_weight.t(), head_weight, head_bias, previous,
-                                        teacher, lengths))
+            centre, pose_weight, head_weight, head_bias = projection.in_bone_rows(
+                pose_weight.t(), head_weight, head_bias)
             pose_weight = pose_weight.t()
+            previous, teacher, project = projection.bone_row_inputs(previous, teacher, lengths)
         pose_weight, head_weight = pose_weight.contiguous(), head_weight.contiguous()
         # Everything the steps read is a local: a module attribute costs about 0.5 us a look-up.
         weight_hh, bias_hh = cell.weight_hh, cell.bias_hh
@@ -467,6 +469,29 @@ class GeneratorBank(nn.Module):
         self.bias_hh = uniform(3 * hidden, fan_in=hidden)
         self.head_weight = uniform(pose_dim, hidden, fan_in=hidden)
         self.head_bias = uniform(pose_dim, fan_in=hidden)
+        # (key, weights) of bone_row_weights, kept for predictions; not part of the state.
+        self._bone_rows: tuple[tuple[tuple[int, int, int], ...], tuple[Tensor, ...]] | None = None
+
+    def bone_row_weights(self, projection: BodyProjection, pose_weight: Tensor, head_weight: Tensor,
+                         head_bias: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """:meth:`BodyProjection.in_bone_rows` of the bank's ``pose_weight (N, P, 3H)``,
+        ``head_weight (N, H, P)`` and ``head_bias (N, 1, P)``.
+
+        They depend on the parameters and the projection's buffers only, so without autograd
+        or autocast (a prediction) they are computed once and kept until one of those tensors
+        changes in place (as an optimiser step or ``load_state_dict`` does) or is replaced (as
+        ``.to()`` does). The products took 16% of the roll-out's time at batch 1 (measured,
+        one thread); the futures are the same to the bit.
+        """
+        sources = (self.weight_ih, self.head_weight, self.head_bias, *projection.buffers())
+        cacheable = fused_inference(pose_weight.device.type) and not torch.jit.is_tracing()
+        key = tuple((id(t), t.data_ptr(), t._version) for t in sources) if cacheable else None
+        if key is not None and self._bone_rows is not None and self._bone_rows[0] == key:
+            return self._bone_rows[1]
+        weights = projection.in_bone_rows(pose_weight, head_weight, head_bias)
+        if key is not None:
+            self._bone_rows = (key, weights)
+        return weights
 
     def forward(
         self,
@@ -498,21 +523,23 @@ class GeneratorBank(nn.Module):
         previous = last_pose  # (N, M, P)
         project = None
         centre = None
+        exporting = torch.onnx.is_in_onnx_export()
         if projection is not None:  # the steps carry bone rows in metres (BodyProjection)
-            centre, pose_weight, head_weight, head_bias, previous, teacher, project = (
-                projection.in_bone_rows(pose_weight, head_weight, head_bias, previous, teacher,
-                                        lengths))
+            centre, pose_weight, head_weight, head_bias = self.bone_row_weights(
+                projection, pose_weight, head_weight, head_bias)
+            previous, teacher, project = projection.bone_row_inputs(previous, teacher, lengths)
+            if exporting:
+                # (previous - centre) @ W = previous @ W - centre @ W: one subtraction before
+                # the steps instead of one a step. Exported only, in float32; under bfloat16
+                # the two large terms that cancel cost the centring's precision
+                # (BodyProjection.in_bone_rows), and in eager float32 it moved the futures by
+                # up to 9e-6 m for 3% of the roll-out's time (measured).
+                prior_gates = prior_gates - (centre @ pose_weight)[:, None]
+                centre = None
         outputs = []
         hidden = h.shape[-1]
         # torch's ONNX lerp is nine nodes (a Where between two formulas), the same blend
         # written out three: 5% off the exported model's latency (benchmarks/latency.py).
-        exporting = torch.onnx.is_in_onnx_export()
-        if exporting and centre is not None:
-            # (previous - centre) @ W = previous @ W - centre @ W: one subtraction before the
-            # steps instead of one a step. Exported only, in float32; under bfloat16 the two
-            # large terms that cancel cost the centring's precision (BodyProjection.in_bone_rows).
-            prior_gates = prior_gates - (centre @ pose_weight)[:, None]
-            centre = None
         for t in range(steps):
             # torch's GRU cell in six operations after the two products: the reset and update
             # gates share one sum and one sigmoid, and (1 - z) n + z h is one lerp.
