@@ -1,20 +1,22 @@
 """Where a DMMGAN training step spends its time: the parts of ``dmmgan_step``, timed apart.
 
     .venv/bin/python benchmarks/step_profile.py --data path/to/h36m.npz [--threads 1] [--repeats 7]
-        [--batch-size B] [--config benchmarks/configs/NAME.toml ...]
+        [--batch-size B ...] [--config benchmarks/configs/NAME.toml ...]
 
 Prints JSON: the median seconds of the whole step and of each part (forward and backward),
 with glibc's default allocator settings, and then the whole step again once freed memory is
 kept for reuse as ``dmmgan train`` keeps it (``step_kept_memory``,
 :func:`dmmgan.allocator.keep_freed_memory`, which cannot be undone within a process), for each
 ``--config`` (by default the default config and the paper's,
-``benchmarks/configs/h36m-dmmgan-paper.toml``), at its batch size or ``--batch-size`` (one
-process's share of a ``--nproc K`` run is ``batch_size / K``).
+``benchmarks/configs/h36m-dmmgan-paper.toml``), at its batch size or at each ``--batch-size``
+(repeatable; one process's share of a ``--nproc K`` run is ``batch_size / K``), keyed
+``NAME@B`` when more than one is given.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import statistics
 import time
@@ -85,7 +87,8 @@ def main() -> None:
     parser.add_argument("--data", default="synthetic")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--repeats", type=int, default=7)
-    parser.add_argument("--batch-size", type=int, help="windows a step (default: the config's)")
+    parser.add_argument("--batch-size", type=int, action="append",
+                        help="windows a step (repeatable; default: the config's)")
     parser.add_argument("--config", type=Path, action="append",
                         help="a config to profile (repeatable; default: the defaults and the paper's)")
     args = parser.parse_args()
@@ -95,14 +98,17 @@ def main() -> None:
     result = {"threads": args.threads, "data": args.data, "batch_size": args.batch_size}
     configs = ([(path.stem, RunConfig.load(path)) for path in args.config] if args.config
                else [("default", RunConfig()), ("paper", RunConfig.load(PAPER))])
-    for name, config in configs:
+    sizes = args.batch_size or [None]
+    configs = [(name if len(sizes) == 1 else f"{name}@{size}", copy.deepcopy(config), size)
+               for name, config in configs for size in sizes]
+    for name, config, size in configs:
         config.train.num_threads = args.threads
-        if args.batch_size:
-            config.train.batch_size = args.batch_size
+        if size:
+            config.train.batch_size = size
         result[name] = profile(config.resolved(windows.protocol, archive.skeleton), archive,
                                windows, args.repeats)
     if keep_freed_memory():
-        for name, config in configs:
+        for name, config, _ in configs:
             result[name]["step_kept_memory"] = profile_kept_memory(
                 config.resolved(windows.protocol, archive.skeleton), archive, windows, args.repeats)
     print(json.dumps(result, indent=2))
