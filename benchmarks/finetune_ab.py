@@ -89,6 +89,10 @@ def main() -> None:
     load_state(trainer.critic, content["critic"], what="critic", path=args.checkpoint)
     for name, optimizer in trainer.optimizers.items():
         optimizer.load_state_dict(content["optimizers"][name])
+    # A loaded state brings its saved rate; the critic's is never scheduled, so set it here
+    # (the generator's is set at every step), or --set critic_learning_rate would do nothing.
+    for group in trainer.optimizers["critic"].param_groups:
+        group["lr"] = config.train.critic_learning_rate
     if args.draw_seed is not None:
         trainer.sampler.manual_seed(args.draw_seed)
         torch.manual_seed(args.draw_seed)
