@@ -259,6 +259,32 @@ def test_mirror_augmentation_mirrors_half_of_the_windows(synthetic_archive):
     assert (last[:, 0, 0] - last[:, 3, 0] > 0.05).all()  # RHip - LHip along +x
 
 
+def test_noise_augmentation_jitters_the_observed_frames_only(synthetic_archive):
+    from dmmgan.config import TrainConfig
+    from dmmgan.train import build_trainer, make_batch
+    from dmmgan.windows import make_windows
+
+    protocol = get_protocol("dmmgan")
+    windows = make_windows(synthetic_archive, protocol, "train")
+    plain_trainer = build_trainer(RunConfig(), protocol, synthetic_archive, windows)
+    plain = make_batch(plain_trainer, windows)
+    noisy = RunConfig(train=TrainConfig(augment_noise=0.02))
+    batch = make_batch(build_trainer(noisy, protocol, synthetic_archive, windows), windows)
+    assert torch.equal(batch["window"], plain["window"])  # the same windows, drawn first
+    stats = plain_trainer.predictor.stats
+    metres = lambda b: b["observed_pose"] * stats["pose_std"] + stats["pose_mean"]  # (B, T_obs, P)
+    jitter = (metres(batch) - metres(plain)).flatten()
+    # Hip-relative joints carry the noise of the joint and of the hip: sqrt(2) * 0.02 m.
+    assert 0.024 < jitter.std().item() < 0.033 and jitter.mean().abs() < 0.003
+    # The futures are the same motion, seen from the (jittered) last observed hip.
+    torch.testing.assert_close(batch["future_joints"], plain["future_joints"])
+    torch.testing.assert_close(batch["future_hip"] - batch["future_hip"][:, :1],
+                               plain["future_hip"] - plain["future_hip"][:, :1])
+    for bad in (-0.01, float("nan")):
+        with pytest.raises(ConfigError, match="augment_noise"):
+            TrainConfig(augment_noise=bad)
+
+
 def test_mirror_augmentation_needs_left_and_right(synthetic_archive):
     from dmmgan.config import TrainConfig
     from dmmgan.skeleton import Skeleton

@@ -224,6 +224,11 @@ class TrainConfig:
     # speeds, every (frame_step * speed)-th source frame (dmmgan.windows.training_windows;
     # 0.8 and 1.2 at the dmmgan protocol), and a batch draws from all the windows alike.
     augment_speed: tuple[float, ...] = ()
+    # Sensor noise (session 40): Gaussian noise of this standard deviation, in metres, added to
+    # every coordinate of every observed joint of each training window (not to its future), as
+    # a body tracker's jitter would, so that the model does not lean on the last observed
+    # frame's exact values. 0: off.
+    augment_noise: float = 0.0
     log_every: int = 50
     validate_every: int = 500
     # Model choice. 0: best.pt is the validation step of lowest pose and hip ADE + FDE. In
@@ -272,8 +277,8 @@ class TrainConfig:
                               f"{', '.join(HORIZONS)}")
         for name in ("multimodal_weight", "multimodal_threshold", "pose_prior_weight",
                      "pose_prior_isolation", "onset_weight", "floor_weight", "explorer_pull_weight",
-                     "reach_weight", "endpoint_weight", "hip_final_weight"):
-            if getattr(self, name) < 0:
+                     "reach_weight", "endpoint_weight", "hip_final_weight", "augment_noise"):
+            if not getattr(self, name) >= 0:
                 raise ConfigError(f"train.{name} must be >= 0, got {getattr(self, name)}")
         for name in ("steps", "batch_size", "log_every", "validate_every", "checkpoint_every",
                      "critic_samples", "multimodal_futures", "multimodal_pool", "pose_prior_poses"):

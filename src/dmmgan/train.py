@@ -366,6 +366,11 @@ def make_batch(trainer: Trainer, windows: WindowSet) -> dict[str, torch.Tensor]:
         cos, sin, zero, one = angle.cos(), angle.sin(), torch.zeros_like(angle), torch.ones_like(angle)
         rotation = torch.stack([cos, -sin, zero, sin, cos, zero, zero, zero, one], -1).view(-1, 3, 3)
         motion = torch.einsum("bij,btkj->btki", rotation, motion)
+    if train.augment_noise > 0:  # tracker jitter on the observed frames only
+        noise = batch_draw(trainer, lambda size: torch.randn(size, generator=trainer.sampler),
+                           t_obs, *motion.shape[2:])  # (B, T_obs, J, 3)
+        motion = torch.cat([motion[:, :t_obs] + train.augment_noise * noise.to(motion.dtype),
+                            motion[:, t_obs:]], 1)
     motion, _ = trainer.predictor.to_model_frame(motion, last_observed=t_obs - 1)
     pose, hip = trainer.predictor.encode(motion, last_observed=t_obs - 1)
     future = motion[:, t_obs:]
