@@ -19,7 +19,8 @@ from dmmgan.train import train
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
-# No dropout (its masks depend on each process's share of the batch) and small banks (fast).
+# No dropout (its masks depend on each process's share of the batch) and small banks (fast);
+# tracker noise, whose draws each process takes from the whole batch's (train.batch_draw).
 CONFIG = """
 [model]
 d_model = 16
@@ -42,6 +43,7 @@ checkpoint_every = 2
 num_threads = 1
 multimodal_pool = 2000
 pose_prior_poses = 1000
+augment_noise = 0.01
 """
 
 
