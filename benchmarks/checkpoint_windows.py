@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import replace
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
@@ -13,6 +13,7 @@ from dmmgan.checkpoint import load_checkpoint
 from dmmgan.config import RunConfig
 from dmmgan.data import MotionArchive
 from dmmgan.evaluate import realism_reference
+from dmmgan.predict import Predictor
 from dmmgan.protocols import Protocol
 from dmmgan.windows import WindowSet, make_windows
 
@@ -47,3 +48,14 @@ def checkpoint_windows(archive: MotionArchive, path: str, split: str,
 def training_reference(archive: MotionArchive, config: RunConfig, windows: WindowSet) -> np.ndarray:
     """The realism reference of the pose metrics: canonical poses of the run's training split."""
     return realism_reference(make_windows(archive, windows.protocol, "train", config.split))
+
+
+def loaded_checkpoints(archive: MotionArchive, paths: list[str], split: str, *, realism: bool = True
+                       ) -> Iterator[tuple[str, WindowSet, np.ndarray | None, Predictor]]:
+    """For each checkpoint of ``paths``: the path, the windows of ``split``
+    (:func:`checkpoint_windows`), the realism reference of its training split
+    (:func:`training_reference`; None unless ``realism``) and its ``Predictor``."""
+    for path in paths:
+        _, config, windows = checkpoint_windows(archive, path, split)
+        reference = training_reference(archive, config, windows) if realism else None
+        yield path, windows, reference, Predictor.from_checkpoint(path)

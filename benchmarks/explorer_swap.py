@@ -19,10 +19,9 @@ import types
 
 import torch
 
-from checkpoint_windows import checkpoint_parser, checkpoint_windows, training_reference
+from checkpoint_windows import checkpoint_parser, loaded_checkpoints
 from dmmgan.data import load_archive
 from dmmgan.evaluate import evaluate
-from dmmgan.predict import Predictor
 
 KEEP = ("apd", "ade", "fde", "mmade", "mmfde", "ade_hip", "fde_hip", "implausible@2s", "off_floor@2s")
 
@@ -59,10 +58,7 @@ def main() -> None:
     swaps = [tuple(int(part) for part in swap.split(":")) for swap in args.swap]
     torch.set_num_threads(1)
     archive = load_archive(args.data)
-    for path in args.checkpoints:
-        _, config, windows = checkpoint_windows(archive, path, args.split)
-        reference = training_reference(archive, config, windows)
-        predictor = Predictor.from_checkpoint(path)
+    for path, windows, reference, predictor in loaded_checkpoints(archive, args.checkpoints, args.split):
         module = predictor.model.pose_module
         if not hasattr(module, "bank"):
             parser.error(f"{path}: the swap needs separate generators (share_generators = false)")

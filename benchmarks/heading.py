@@ -19,10 +19,9 @@ from typing import Callable
 import numpy as np
 import torch
 
-from checkpoint_windows import checkpoint_parser, checkpoint_windows, training_reference
+from checkpoint_windows import checkpoint_parser, loaded_checkpoints
 from dmmgan.data import load_archive
 from dmmgan.evaluate import evaluate
-from dmmgan.predict import Predictor
 
 KEEP = ("apd", "ade", "fde", "mmade", "mmfde", "ade_hip", "fde_hip", "implausible@2s", "off_floor@2s")
 
@@ -51,10 +50,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     archive = load_archive(args.data)
-    for path in args.checkpoints:
-        _, config, windows = checkpoint_windows(archive, path, args.split)
-        reference = training_reference(archive, config, windows)
-        predictor = Predictor.from_checkpoint(path)
+    for path, windows, reference, predictor in loaded_checkpoints(archive, args.checkpoints, args.split):
         for degrees in args.angles:
             start = time.perf_counter()
             report = evaluate(turned(predictor.predict_numpy, degrees), windows, progress=False,

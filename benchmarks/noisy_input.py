@@ -16,10 +16,9 @@ import json
 import numpy as np
 import torch
 
-from checkpoint_windows import checkpoint_parser, checkpoint_windows
+from checkpoint_windows import checkpoint_parser, loaded_checkpoints
 from dmmgan.data import load_archive
 from dmmgan.evaluate import evaluate
-from dmmgan.predict import Predictor
 
 KEEP = ("apd", "ade", "fde", "mmade", "mmfde", "ade_hip", "fde_hip", "limb_jitter")
 
@@ -47,11 +46,11 @@ def main() -> None:
         parser.error(f"--noise must be >= 0, got {levels}")
     torch.set_num_threads(1)
     archive = load_archive(args.data)
-    for path in args.checkpoints:
-        _, _, windows = checkpoint_windows(archive, path, args.split)
-        predict = Predictor.from_checkpoint(path).predict_numpy
+    for path, windows, _, predictor in loaded_checkpoints(archive, args.checkpoints, args.split,
+                                                         realism=False):
         for sigma in levels:
-            report = evaluate(jittered(predict, sigma, args.seed), windows, progress=False)
+            report = evaluate(jittered(predictor.predict_numpy, sigma, args.seed), windows,
+                              progress=False)
             print(json.dumps({"checkpoint": path, "split": args.split, "noise": sigma,
                               **{k: round(report["metrics"][k], 4) for k in KEEP
                                  if k in report["metrics"]}}), flush=True)
