@@ -28,20 +28,22 @@ KEEP = ("apd", "ade", "fde", "mmade", "mmfde", "ade_hip", "fde_hip", "implausibl
 
 def swapped_forward(module, plain, swaps: list[tuple[int, int]], sigma: float, seed: int):
     """``PoseModule.forward`` (``plain``, the module's own) with each ``(slot, source)`` of
-    ``swaps`` applied."""
+    ``swaps`` applied: the module rolled out a second time from its priors plus noise, and
+    sample ``source`` of that roll-out put in ``slot``."""
     draws = torch.Generator().manual_seed(seed)
+    priors = module.priors
+
+    def noisy_priors(observed_pose, observed_hip=None):  # -> (B, N, Z)
+        z = priors(observed_pose, observed_hip)
+        return z + sigma * z.std(dim=(0, 1), keepdim=True) * torch.randn(z.shape, generator=draws)
 
     def forward(self, observed_pose, observed_hip=None):  # (B, T_obs, P) -> (B, N, T_pred, P)
         futures = plain(observed_pose, observed_hip).clone()
-        priors = self.priors(observed_pose, observed_hip)  # (B, N, Z)
-        spread = priors.std(dim=(0, 1), keepdim=True) if len(priors) > 1 else priors.abs().mean()
-        noisy = priors + sigma * spread * torch.randn(priors.shape, generator=draws)
-        samples = priors.shape[1]
-        project = self._projector(observed_pose)
-        if project:
-            project["lengths"] = project["lengths"].expand(samples, -1, -1)
-        rollouts = self.bank(noisy.transpose(0, 1), observed_pose[:, -1].expand(samples, -1, -1),
-                             self.config.predicted_frames, **project).transpose(0, 1)
+        self.priors = noisy_priors
+        try:
+            rollouts = plain(observed_pose, observed_hip)
+        finally:
+            del self.priors
         for slot, source in swaps:
             futures[:, slot] = rollouts[:, source]
         return futures
