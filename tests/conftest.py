@@ -164,6 +164,21 @@ def tiny_facing_checkpoint(tmp_path_factory: pytest.TempPathFactory, synthetic_a
 
 
 @pytest.fixture(scope="session")
+def tiny_mirror_checkpoint(tmp_path_factory: pytest.TempPathFactory, synthetic_archive) -> Path:
+    """As :func:`tiny_facing_checkpoint`, with ``hip_mirror = true`` (each hip trajectory
+    averaged with its mirror image's at prediction)."""
+    from dmmgan.config import RunConfig
+    from dmmgan.protocols import get_protocol
+    from dmmgan.train import train
+
+    folder = tmp_path_factory.mktemp("tiny-mirror-run")
+    (folder / "tiny.toml").write_text(TINY_CONFIG.replace(
+        "[model]\n", '[model]\nheading = "facing"\nshare_generators = false\nhip_mirror = true\n'))
+    return train(RunConfig.from_file(folder / "tiny.toml"), archive=synthetic_archive,
+                 protocol=get_protocol("dmmgan"), out=folder / "run", progress=False)
+
+
+@pytest.fixture(scope="session")
 def tiny_predictor(tiny_checkpoint: Path):
     """A :class:`~dmmgan.predict.Predictor` of :func:`tiny_checkpoint`."""
     from dmmgan.predict import Predictor

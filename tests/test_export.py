@@ -29,10 +29,14 @@ def histories(synthetic_archive) -> np.ndarray:
     return windows.gather(np.array([0, 40, 80]))[:, :get_protocol("dmmgan").observed_frames]
 
 
-@pytest.fixture(scope="module", params=["world", "facing"])
-def eager(request, tiny_predictor, tiny_facing_checkpoint) -> Predictor:
-    """The tiny predictor in the world frame, and one in each window's facing frame."""
-    return tiny_predictor if request.param == "world" else Predictor.from_checkpoint(tiny_facing_checkpoint)
+@pytest.fixture(scope="module", params=["world", "facing", "mirror"])
+def eager(request, tiny_predictor, tiny_facing_checkpoint, tiny_mirror_checkpoint) -> Predictor:
+    """The tiny predictor in the world frame, one in each window's facing frame, and one
+    that also averages each hip with its mirror image's (``hip_mirror``)."""
+    if request.param == "world":
+        return tiny_predictor
+    return Predictor.from_checkpoint(tiny_facing_checkpoint if request.param == "facing"
+                                     else tiny_mirror_checkpoint)
 
 
 def test_torchscript_matches_the_eager_model_for_any_batch(eager, histories, tmp_path):

@@ -12,7 +12,8 @@ from dmmgan.config import ConfigError, RunConfig, TrainConfig
 from dmmgan.model import ModelConfig
 from dmmgan.predict import Predictor
 from dmmgan.protocols import get_protocol
-from dmmgan.representation import facing_turn, model_frame, turned
+from dmmgan.representation import NormalisedMirror, facing_turn, model_frame, turned
+from dmmgan.skeleton import H36M_17
 from dmmgan.windows import make_windows
 
 
@@ -78,3 +79,79 @@ def test_a_facing_model_predicts_the_same_futures_whichever_way_the_world_turns(
     # The world-frame model of the same size does depend on the turn.
     world = tiny_predictor.predict_numpy(histories)
     assert np.abs(turned_prediction(tiny_predictor, histories, 90.0) - world).max() > 1e-2
+
+
+def test_the_mirror_map_mirrors_normalised_features():
+    generator = torch.Generator().manual_seed(0)
+    stats = {"pose_mean": torch.randn(48, generator=generator),
+             "pose_std": torch.rand(48, generator=generator) + 0.5,
+             "hip_mean": torch.randn(3, generator=generator),
+             "hip_std": torch.rand(3, generator=generator) + 0.5}
+    mirror = NormalisedMirror.build(stats, H36M_17.mirror_order)
+    joints = torch.randn(2, 5, 17, 3, generator=generator)  # (B, T, J, 3), the root at the hip
+    flipped = joints[..., list(H36M_17.mirror_order), :] * torch.tensor([-1.0, 1.0, 1.0])
+
+    def normalised(joints):  # -> pose (B, T, 48), hip (B, T, 3)
+        pose = (joints[..., 1:, :] - joints[..., :1, :]).flatten(-2)
+        return ((pose - stats["pose_mean"]) / stats["pose_std"],
+                (joints[..., 0, :] - stats["hip_mean"]) / stats["hip_std"])
+
+    pose, hip = normalised(joints)
+    mirrored_pose, mirrored_hip = normalised(flipped)
+    torch.testing.assert_close(mirror.pose(pose), mirrored_pose)
+    torch.testing.assert_close(mirror.hip(hip), mirrored_hip)
+    torch.testing.assert_close(mirror.pose(mirror.pose(pose)), pose)  # its own inverse
+    torch.testing.assert_close(mirror.hip(mirror.hip(hip)), hip)
+
+
+def test_hip_mirror_gives_a_mirror_symmetric_hip_on_the_floor_plane(tiny_mirror_checkpoint):
+    model = Predictor.from_checkpoint(tiny_mirror_checkpoint).model
+    generator = torch.Generator().manual_seed(1)
+    observed_hip = torch.randn(3, 5, 3, generator=generator)
+    future_pose = torch.randn(3, 10, 20, 48, generator=generator)
+    mirror = model.mirror
+
+    def hip(observed_hip, future_pose):
+        with torch.inference_mode():
+            return model._mirror_mean(observed_hip, future_pose, model.hip_module(observed_hip, future_pose))
+
+    mean = hip(observed_hip, future_pose)
+    plain = model.hip_module(observed_hip, future_pose).detach()
+    assert (mean[..., :2] - plain[..., :2]).abs().max() > 1e-3  # the mirror image was read
+    torch.testing.assert_close(mean[..., 2], plain[..., 2])  # the heights are the module's
+    # The trajectory of the mirrored window is the mirror image of the window's, on x and y.
+    mirrored = mirror.hip(hip(mirror.hip(observed_hip), mirror.pose(future_pose)))
+    torch.testing.assert_close(mirrored[..., :2], mean[..., :2], atol=1e-5, rtol=0)
+
+
+def test_hip_mirror_changes_prediction_only(tiny_mirror_checkpoint):
+    model = Predictor.from_checkpoint(tiny_mirror_checkpoint).model
+    generator = torch.Generator().manual_seed(2)
+    observed_pose, observed_hip = torch.randn(2, 5, 48, generator=generator), torch.randn(2, 5, 3, generator=generator)
+
+    def hip(hip_mirror: bool, training: bool) -> torch.Tensor:
+        model.config.hip_mirror = hip_mirror
+        model.train(training)
+        torch.manual_seed(3)  # the same dropout in training
+        with torch.inference_mode():
+            return model(observed_pose, observed_hip)[1]
+
+    torch.testing.assert_close(hip(True, training=True), hip(False, training=True))
+    assert (hip(True, training=False) - hip(False, training=False)).abs().max() > 1e-3
+
+
+def test_hip_mirror_is_checked(synthetic_archive):
+    with pytest.raises(ValueError, match="hip_mirror .* needs heading = 'facing'"):
+        ModelConfig(hip_mirror=True)
+    one_sided = replace(synthetic_archive.skeleton, symmetry=())
+    with pytest.raises(ConfigError, match="hip_mirror swaps left and right"):
+        RunConfig(model=ModelConfig(heading="facing", hip_mirror=True)).resolved(
+            get_protocol("dmmgan"), one_sided)
+    from dmmgan.model import DMMGAN
+
+    with pytest.raises(ValueError, match="left/right pairs"):
+        DMMGAN(ModelConfig(heading="facing", hip_mirror=True))  # mirror_order not derived
+    model = DMMGAN(ModelConfig(heading="facing", hip_mirror=True,
+                               mirror_order=H36M_17.mirror_order)).eval()
+    with pytest.raises(RuntimeError, match="use_statistics"):
+        model(torch.zeros(1, 5, 48), torch.zeros(1, 5, 3))

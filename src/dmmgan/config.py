@@ -33,7 +33,7 @@ from dmmgan.windows import SplitConfig, speed_step
 VARIANTS = ("dmmgan", "mmgan", "hip-only")
 # Model config fields that the protocol, the skeleton and the variant decide.
 DERIVED_MODEL_FIELDS = ("num_joints", "observed_frames", "predicted_frames", "num_samples",
-                        "use_pose_for_hip", "parents")
+                        "use_pose_for_hip", "parents", "mirror_order")
 POSE_LOSSES = ("metric", "paper")
 SIMILARITY_SCALES = ("joint", "uniform")
 MULTIMODAL_MATCHES = ("nearest", "distinct", "explorers", "nearest-and-explorers")
@@ -362,7 +362,8 @@ class RunConfig:
         ``num_samples`` field and keeps its one sample)."""
         derived = dict(num_joints=skeleton.num_joints, observed_frames=protocol.observed_frames,
                        predicted_frames=protocol.predicted_frames, num_samples=protocol.num_samples,
-                       use_pose_for_hip=self.train.variant != "hip-only", parents=skeleton.parents)
+                       use_pose_for_hip=self.train.variant != "hip-only", parents=skeleton.parents,
+                       mirror_order=skeleton.mirror_order if skeleton.symmetry else ())
         train = self.train
         if train.method == "dmmgan" and train.similarity_samples and not (
                 2 + train.similarity_excludes_best <= train.similarity_samples <= protocol.num_samples):
@@ -396,6 +397,9 @@ class RunConfig:
                 raise ConfigError(f"train.augment_speed: {error}") from error
         if train.augment_mirror and not skeleton.symmetry:
             raise ConfigError(f"augment_mirror swaps left and right joints, and skeleton "
+                              f"{skeleton.name!r} has no left/right pairs")
+        if getattr(self.model, "hip_mirror", False) and not skeleton.symmetry:
+            raise ConfigError(f"hip_mirror swaps left and right joints, and skeleton "
                               f"{skeleton.name!r} has no left/right pairs")
         if getattr(self.model, "heading", "world") == "facing":
             if train.augment_rotation:

@@ -22,6 +22,8 @@ from torch import Tensor, nn
 from torch.nn import functional as F
 from torch.nn.attention import SDPBackend, sdpa_kernel
 
+from dmmgan.representation import NormalisedMirror
+
 
 BONE_LENGTH_MODES = ("observed", "free")
 HEADINGS = ("world", "facing")
@@ -85,6 +87,15 @@ class ModelConfig:
     # only and never bend the poses (which the pose losses and the critic already shape);
     # the pose->hip mapping is learnt from predicted and ground-truth poses alike.
     detach_pose_for_hip: bool = True
+    # True: at prediction (eval mode), each sample's hip trajectory on the floor plane is the
+    # mean of the hip module's trajectory for that sample and, mirrored back, of its
+    # trajectory for the mirror image of the history and of the sample's poses; the heights
+    # stay the hip module's (their mean put twice as many bodies off the floor). Training is
+    # unchanged. Needs heading = "facing" and the skeleton's left/right pairs (mirror_order,
+    # derived). Session 41 measured it on S8 held out (docs/MODEL.md).
+    hip_mirror: bool = False
+    # The skeleton's mirror_order (derived): empty for a skeleton without left/right pairs.
+    mirror_order: tuple[int, ...] = ()
     # Critic: as wide as the pose encoder so it is no weaker than the generator; no dropout,
     # because a stochastic critic makes the gradient penalty estimate noisy.
     critic_d_model: int = 128
@@ -114,6 +125,12 @@ class ModelConfig:
                              f"got {self.bone_lengths!r}")
         if self.heading not in HEADINGS:
             raise ValueError(f"ModelConfig.heading must be one of {HEADINGS}, got {self.heading!r}")
+        if self.hip_mirror and self.heading != "facing":
+            raise ValueError("ModelConfig.hip_mirror mirrors each window in its facing frame: "
+                             "it needs heading = 'facing'")
+        if self.mirror_order and len(self.mirror_order) != self.num_joints:
+            raise ValueError(f"ModelConfig.mirror_order has {len(self.mirror_order)} entries for "
+                             f"{self.num_joints} joints")
         if self.parents and len(self.parents) != self.num_joints:
             raise ValueError(f"ModelConfig.parents has {len(self.parents)} entries for "
                              f"{self.num_joints} joints")
@@ -785,12 +802,20 @@ class DMMGAN(nn.Module):
         self.config = config
         self.pose_module = PoseModule(config)
         self.hip_module = HipModule(config)
+        if config.hip_mirror and not config.mirror_order:
+            raise ValueError("ModelConfig.hip_mirror needs the skeleton's left/right pairs "
+                             "(mirror_order)")
+        self.mirror: NormalisedMirror | None = None  # hip_mirror's map, from use_statistics
 
     def use_statistics(self, stats: Mapping[str, Tensor]) -> None:
-        """Give the model the normalisation it works in (``pose_mean``, ``pose_std``), which the
-        bone projection needs to measure lengths in metres. A no-op for free poses."""
+        """Give the model the normalisation it works in (``pose_mean``, ``pose_std``, and
+        ``hip_mean``, ``hip_std`` for ``hip_mirror``), which the bone projection needs to
+        measure lengths in metres and ``hip_mirror`` to mirror a window. A no-op for free
+        poses without ``hip_mirror``."""
         if self.pose_module.projection is not None:
             self.pose_module.projection.use_statistics(stats)
+        if self.config.hip_mirror:
+            self.mirror = NormalisedMirror.build(dict(stats), self.config.mirror_order)
 
     def forward(self, observed_pose: Tensor, observed_hip: Tensor) -> tuple[Tensor, Tensor]:
         """observed_pose ``(B, T_obs, P)``, observed_hip ``(B, T_obs, 3)`` ->
@@ -798,7 +823,21 @@ class DMMGAN(nn.Module):
         self._check_observed(observed_pose, observed_hip)
         pose = self.pose_module(observed_pose, observed_hip)
         hip_input = pose.detach() if self.config.detach_pose_for_hip else pose
-        return pose, self.hip_module(observed_hip, hip_input)
+        hip = self.hip_module(observed_hip, hip_input)
+        if self.config.hip_mirror and not self.training:
+            hip = self._mirror_mean(observed_hip, hip_input, hip)
+        return pose, hip
+
+    def _mirror_mean(self, observed_hip: Tensor, future_pose: Tensor, hip: Tensor) -> Tensor:
+        """``hip (B, N, T_pred, 3)`` averaged on the floor plane with the hip module's
+        trajectory for the mirror image of ``observed_hip (B, T_obs, 3)`` and ``future_pose
+        (B, N, T_pred, P)``, mirrored back (``hip_mirror``)."""
+        if self.mirror is None:
+            raise RuntimeError("hip_mirror needs the normalisation: call use_statistics first "
+                               "(a Predictor does)")
+        mirror = self.mirror
+        other = mirror.hip(self.hip_module(mirror.hip(observed_hip), mirror.pose(future_pose)))
+        return torch.cat([(hip[..., :2] + other[..., :2]) / 2, hip[..., 2:]], dim=-1)
 
     def predict_hip(self, observed_hip: Tensor, future_pose: Tensor) -> Tensor:
         """observed_hip ``(B, T_obs, 3)``, future_pose ``(B, K, T_pred, P)`` ->

@@ -77,6 +77,44 @@ def model_frame(motion: torch.Tensor, hips: tuple[int, int] | None, last_observe
     return turned(motion, turn), turn
 
 
+@dataclass(frozen=True)
+class NormalisedMirror:
+    """The mirror image across the ``x = 0`` plane of a facing frame (``x -> -x``, left and
+    right joints swapped), as an affine map of the normalised features: ``pose (..., P)`` and
+    ``hip (..., 3)``. A body in its facing frame stays in it (its right hip stays at +x). The
+    map is its own inverse."""
+
+    pose_index: torch.Tensor  # (P,) long: feature i of the mirror image reads feature pose_index[i]
+    pose_scale: torch.Tensor  # (P,)
+    pose_shift: torch.Tensor  # (P,)
+    hip_scale: torch.Tensor  # (3,)
+    hip_shift: torch.Tensor  # (3,)
+
+    @classmethod
+    def build(cls, stats: dict[str, torch.Tensor], mirror_order: tuple[int, ...]) -> "NormalisedMirror":
+        """From the normalisation ``stats`` (``pose_mean``, ``pose_std``, ``hip_mean``,
+        ``hip_std``) and the skeleton's ``mirror_order`` (:attr:`Skeleton.mirror_order`)."""
+        pose_mean, pose_std = stats["pose_mean"], stats["pose_std"]
+        hip_mean, hip_std = stats["hip_mean"], stats["hip_std"]
+        joints = torch.as_tensor(mirror_order[1:], device=pose_mean.device) - 1  # (J-1,) non-root
+        index = (3 * joints[:, None] + torch.arange(3, device=joints.device)).flatten()  # (P,)
+        sign = hip_mean.new_tensor([-1.0, 1.0, 1.0])
+        pose_sign = sign.repeat(len(joints))  # (P,)
+        # x' = sign * x[index] with x = f * std + mean, and f' = (x' - mean) / std.
+        return cls(pose_index=index,
+                   pose_scale=pose_sign * pose_std[index] / pose_std,
+                   pose_shift=(pose_sign * pose_mean[index] - pose_mean) / pose_std,
+                   hip_scale=sign, hip_shift=(sign * hip_mean - hip_mean) / hip_std)
+
+    def pose(self, pose: torch.Tensor) -> torch.Tensor:
+        """Normalised ``pose (..., P)`` -> its mirror image ``(..., P)``."""
+        return pose[..., self.pose_index] * self.pose_scale + self.pose_shift
+
+    def hip(self, hip: torch.Tensor) -> torch.Tensor:
+        """Normalised ``hip (..., 3)`` -> its mirror image ``(..., 3)``."""
+        return hip * self.hip_scale + self.hip_shift
+
+
 def pose_vectors(joints: np.ndarray) -> np.ndarray:
     """Global joints ``(..., J, 3)`` -> flattened hip-relative pose ``(..., (J-1)*3)``."""
     pose = joints[..., 1:, :] - joints[..., :1, :]
