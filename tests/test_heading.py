@@ -113,7 +113,7 @@ def test_hip_mirror_gives_a_mirror_symmetric_hip_on_the_floor_plane(tiny_mirror_
 
     def hip(observed_hip, future_pose):
         with torch.inference_mode():
-            return model._mirror_mean(observed_hip, future_pose, model.hip_module(observed_hip, future_pose))
+            return model._mirror_mean(observed_hip, future_pose)
 
     mean = hip(observed_hip, future_pose)
     plain = model.hip_module(observed_hip, future_pose).detach()

@@ -823,20 +823,21 @@ class DMMGAN(nn.Module):
         self._check_observed(observed_pose, observed_hip)
         pose = self.pose_module(observed_pose, observed_hip)
         hip_input = pose.detach() if self.config.detach_pose_for_hip else pose
-        hip = self.hip_module(observed_hip, hip_input)
         if self.config.hip_mirror and not self.training:
-            hip = self._mirror_mean(observed_hip, hip_input, hip)
-        return pose, hip
+            return pose, self._mirror_mean(observed_hip, hip_input)
+        return pose, self.hip_module(observed_hip, hip_input)
 
-    def _mirror_mean(self, observed_hip: Tensor, future_pose: Tensor, hip: Tensor) -> Tensor:
-        """``hip (B, N, T_pred, 3)`` averaged on the floor plane with the hip module's
-        trajectory for the mirror image of ``observed_hip (B, T_obs, 3)`` and ``future_pose
-        (B, N, T_pred, P)``, mirrored back (``hip_mirror``)."""
+    def _mirror_mean(self, observed_hip: Tensor, future_pose: Tensor) -> Tensor:
+        """The hip module's trajectories for ``observed_hip (B, T_obs, 3)`` and ``future_pose
+        (B, N, T_pred, P)``, averaged on the floor plane with its trajectories for their mirror
+        image, mirrored back (``hip_mirror``): ``(B, N, T_pred, 3)``. Both in one batch."""
         if self.mirror is None:
             raise RuntimeError("hip_mirror needs the normalisation: call use_statistics first "
                                "(a Predictor does)")
         mirror = self.mirror
-        other = mirror.hip(self.hip_module(mirror.hip(observed_hip), mirror.pose(future_pose)))
+        hip, other = self.hip_module(torch.cat([observed_hip, mirror.hip(observed_hip)]),
+                                     torch.cat([future_pose, mirror.pose(future_pose)])).chunk(2)
+        other = mirror.hip(other)
         return torch.cat([(hip[..., :2] + other[..., :2]) / 2, hip[..., 2:]], dim=-1)
 
     def predict_hip(self, observed_hip: Tensor, future_pose: Tensor) -> Tensor:
