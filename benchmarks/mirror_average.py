@@ -1,11 +1,11 @@
-"""What ``[model] hip_mirror`` is worth to a trained checkpoint.
+"""What ``[model] hip_mirror`` is worth to a trained checkpoint, off against on.
 
     .venv/bin/python benchmarks/mirror_average.py --data path/to/h36m.npz runs/a/best.pt [...] [--split val]
 
 ``hip_mirror`` changes prediction only (training is the same), so any checkpoint of ``heading =
 "facing"`` on a skeleton with left/right pairs can be evaluated with it off and on. Each is
 evaluated on its validation split unless ``--split``, once as it was trained and once with the
-option flipped; one JSON line each. (Session 41's first version of this script, commit 4816591,
+option flipped; one JSON line each (``dmmgan evaluate --hip-mirror on|off`` gives one of them). (Session 41's first version of this script, commit 4816591,
 also measured the mean taken on the heights too, and the mean of whole samples.)
 """
 
@@ -18,6 +18,7 @@ import torch
 from checkpoint_windows import checkpoint_parser, loaded_checkpoints
 from dmmgan.data import load_archive
 from dmmgan.evaluate import evaluate
+from dmmgan.predict import Predictor
 
 KEEP = ("apd", "ade", "fde", "mmade", "mmfde", "ade_hip", "fde_hip", "implausible@2s",
         "off_floor@2s", "limb_stretch")
@@ -29,14 +30,9 @@ def main() -> None:
     torch.set_num_threads(1)
     archive = load_archive(args.data)
     for path, windows, reference, predictor in loaded_checkpoints(archive, args.checkpoints, args.split):
-        config = predictor.model.config
-        if getattr(config, "heading", "world") != "facing" or not getattr(config, "mirror_order", ()):
-            parser.error(f"{path}: hip_mirror needs a DMMGAN of heading = 'facing' on a "
-                         "skeleton with left/right pairs")
-        trained = config.hip_mirror
+        trained = getattr(predictor.model.config, "hip_mirror", False)
         for hip_mirror in (trained, not trained):
-            config.hip_mirror = hip_mirror
-            predictor.model.use_statistics(predictor.stats)
+            predictor = Predictor.from_checkpoint(path, hip_mirror=hip_mirror)
             report = evaluate(predictor.predict_numpy, windows, progress=False,
                               realism_reference=reference)
             print(json.dumps({"checkpoint": path, "split": args.split, "hip_mirror": hip_mirror,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -155,3 +156,28 @@ def test_hip_mirror_is_checked(synthetic_archive):
                                mirror_order=H36M_17.mirror_order)).eval()
     with pytest.raises(RuntimeError, match="use_statistics"):
         model(torch.zeros(1, 5, 48), torch.zeros(1, 5, 3))
+
+
+def test_hip_mirror_is_turned_on_for_a_trained_checkpoint(tiny_facing_checkpoint, tiny_checkpoint,
+                                                          histories, tmp_path, capsys):
+    plain = Predictor.from_checkpoint(tiny_facing_checkpoint)
+    mirrored = Predictor.from_checkpoint(tiny_facing_checkpoint, hip_mirror=True)
+    assert not plain.model.config.hip_mirror and mirrored.model.config.hip_mirror
+    before, after = plain.predict_numpy(histories), mirrored.predict_numpy(histories)
+    pose = lambda joints: joints - joints[..., :1, :]  # noqa: E731
+    np.testing.assert_allclose(pose(after), pose(before), atol=1e-5, rtol=0)  # the same poses
+    np.testing.assert_allclose(after[..., 0, 2], before[..., 0, 2], atol=1e-5, rtol=0)  # heights
+    assert np.abs(after[..., 0, :2] - before[..., 0, :2]).max() > 1e-3
+    with pytest.raises(ValueError, match="needs heading = 'facing'"):
+        Predictor.from_checkpoint(tiny_checkpoint, hip_mirror=True)
+    from dmmgan.cli import main
+
+    hips = {}
+    for switch in ("on", "off"):
+        main(["evaluate", "--checkpoint", str(tiny_facing_checkpoint), "--hip-mirror", switch,
+              "--no-realism", "--json", str(tmp_path / f"{switch}.json")])
+        hips[switch] = json.loads((tmp_path / f"{switch}.json").read_text())["metrics"]["ade_hip"]
+    assert hips["on"] != hips["off"]
+    with pytest.raises(SystemExit) as stop:
+        main(["evaluate", "--checkpoint", str(tiny_checkpoint), "--hip-mirror", "on", "--no-realism"])
+    assert stop.value.code == 1 and "needs heading = 'facing'" in capsys.readouterr().err

@@ -167,7 +167,9 @@ def _evaluate(args: argparse.Namespace) -> None:
         from dmmgan.predict import Predictor
 
         torch.manual_seed(args.seed)  # a stochastic method (DLow) draws from the global generator
-        predictor = Predictor.from_checkpoint(args.checkpoint, device=args.device)
+        hip_mirror = None if args.hip_mirror is None else args.hip_mirror == "on"
+        predictor = Predictor.from_checkpoint(args.checkpoint, device=args.device,
+                                              hip_mirror=hip_mirror)
         if trained and not isinstance(predictor.model.config, METHODS[args.method]):
             raise SystemExit(f"dmmgan evaluate: {args.checkpoint!r} is not a {args.method} model")
         protocol = predictor.protocol
@@ -482,6 +484,9 @@ def build_parser() -> argparse.ArgumentParser:
                           help="seeds the random draws of a stochastic method (DLow)")
     evaluate.add_argument("--no-realism", action="store_true",
                           help="skip the pose realism metrics (which need the training split)")
+    evaluate.add_argument("--hip-mirror", choices=["on", "off"],
+                          help="a DMMGAN of heading 'facing': average each hip trajectory with "
+                               "its mirror image's, or not (default: as the checkpoint says)")
     _add_device_options(evaluate)
     evaluate.set_defaults(run=_evaluate)
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -130,7 +130,10 @@ class Predictor:
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str | torch.device = "cpu", *,
-                        num_threads: int | None = None) -> "Predictor":
+                        num_threads: int | None = None, hip_mirror: bool | None = None) -> "Predictor":
+        """The checkpoint's model in eval mode. ``hip_mirror`` (a DMMGAN of ``heading =
+        "facing"`` only) turns the model's ``hip_mirror`` on or off, which changes prediction
+        and not the weights; ``None`` keeps the checkpoint's."""
         content = load_checkpoint(path)
         try:
             config = RunConfig.from_resolved(content["config"])
@@ -140,7 +143,13 @@ class Predictor:
                 {name: value.numpy() for name, value in content["normalizer"].items()})
         except (ConfigError, KeyError, TypeError, ValueError) as error:
             raise CheckpointError(f"checkpoint {str(path)!r} has an unusable description: {error}") from error
-        model = build_model(config.resolved(protocol, skeleton).model)
+        model_config = config.resolved(protocol, skeleton).model
+        if hip_mirror is not None:
+            if not hasattr(model_config, "hip_mirror"):
+                raise ValueError(f"hip_mirror is a DMMGAN option; {str(path)!r} holds a "
+                                 f"{type(model_config).__name__}")
+            model_config = replace(model_config, hip_mirror=hip_mirror)  # checks the heading
+        model = build_model(model_config)
         load_state(model, content["model"], what="model", path=path)
         model.eval()
         return cls(model=model, normalizer=normalizer, protocol=protocol, skeleton=skeleton,
