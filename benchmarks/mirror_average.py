@@ -5,8 +5,9 @@
 ``hip_mirror`` changes prediction only (training is the same), so any checkpoint of ``heading =
 "facing"`` on a skeleton with left/right pairs can be evaluated with it off and on. Each is
 evaluated on its validation split unless ``--split``, once as it was trained and once with the
-option flipped; one JSON line each (``dmmgan evaluate --hip-mirror on|off`` gives one of them). (Session 41's first version of this script, commit 4816591,
-also measured the mean taken on the heights too, and the mean of whole samples.)
+option flipped; one JSON line each (``dmmgan evaluate --hip-mirror on|off`` gives one of
+them). Session 41's first version of this script (commit 4816591) also measured the mean taken
+on the heights too, and the mean of whole samples.
 """
 
 from __future__ import annotations
