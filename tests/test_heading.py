@@ -158,6 +158,8 @@ def test_hip_mirror_is_checked(synthetic_archive):
         model(torch.zeros(1, 5, 48), torch.zeros(1, 5, 3))
 
 
+# torch.jit.load is deprecated in torch 2.13, but TorchScript is what the export writes.
+@pytest.mark.filterwarnings("ignore:`torch.jit.load` is deprecated:DeprecationWarning")
 def test_hip_mirror_is_turned_on_for_a_trained_checkpoint(tiny_facing_checkpoint, tiny_checkpoint,
                                                           histories, tmp_path, capsys):
     plain = Predictor.from_checkpoint(tiny_facing_checkpoint)
@@ -178,6 +180,13 @@ def test_hip_mirror_is_turned_on_for_a_trained_checkpoint(tiny_facing_checkpoint
               "--no-realism", "--json", str(tmp_path / f"{switch}.json")])
         hips[switch] = json.loads((tmp_path / f"{switch}.json").read_text())["metrics"]["ade_hip"]
     assert hips["on"] != hips["off"]
+    # The other commands that read a checkpoint take it too: an export predicts with it.
+    main(["export", "--checkpoint", str(tiny_facing_checkpoint), "--format", "torchscript",
+          "--out", str(tmp_path / "mirror.pt"), "--hip-mirror", "on"])
+    exported = torch.jit.load(str(tmp_path / "mirror.pt"))
+    with torch.inference_mode():
+        joints = exported(torch.from_numpy(histories.astype(np.float32))).numpy()
+    np.testing.assert_allclose(joints, after, atol=1e-4, rtol=0)
     with pytest.raises(SystemExit) as stop:
         main(["evaluate", "--checkpoint", str(tiny_checkpoint), "--hip-mirror", "on", "--no-realism"])
     assert stop.value.code == 1 and "needs heading = 'facing'" in capsys.readouterr().err

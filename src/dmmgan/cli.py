@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import Any
 from pathlib import Path
 
 import numpy as np
@@ -164,12 +165,8 @@ def _evaluate(args: argparse.Namespace) -> None:
     if args.checkpoint is not None:
         import torch
 
-        from dmmgan.predict import Predictor
-
         torch.manual_seed(args.seed)  # a stochastic method (DLow) draws from the global generator
-        hip_mirror = None if args.hip_mirror is None else args.hip_mirror == "on"
-        predictor = Predictor.from_checkpoint(args.checkpoint, device=args.device,
-                                              hip_mirror=hip_mirror)
+        predictor = _predictor(args, device=args.device)
         if trained and not isinstance(predictor.model.config, METHODS[args.method]):
             raise SystemExit(f"dmmgan evaluate: {args.checkpoint!r} is not a {args.method} model")
         protocol = predictor.protocol
@@ -316,9 +313,8 @@ def _demo(args: argparse.Namespace) -> None:
 
 def _export(args: argparse.Namespace) -> None:
     from dmmgan.export import export
-    from dmmgan.predict import Predictor
 
-    predictor = Predictor.from_checkpoint(args.checkpoint)
+    predictor = _predictor(args)
     path = export(predictor, args.out, args.format, overwrite=args.force, batch=args.batch)
     protocol, joints = predictor.protocol, predictor.skeleton.num_joints
     size = "B" if args.batch is None else args.batch
@@ -334,10 +330,9 @@ def _window_motion(windows, index: int, split: str) -> tuple:
 
 
 def _visualize(args: argparse.Namespace) -> None:
-    from dmmgan.predict import Predictor
     from dmmgan.viz import predict_scene, save_motion
 
-    predictor = Predictor.from_checkpoint(args.checkpoint)
+    predictor = _predictor(args)
     protocol = predictor.protocol
     archive = load_archive(args.data)
     if args.key is not None:
@@ -364,9 +359,8 @@ def _visualize(args: argparse.Namespace) -> None:
 
 def _predict(args: argparse.Namespace) -> None:
     from dmmgan.futures import ground_truth, predict_archive, save_futures
-    from dmmgan.predict import Predictor
 
-    predictor = Predictor.from_checkpoint(args.checkpoint)
+    predictor = _predictor(args)
     archive = load_archive(args.input)
     futures = predict_archive(predictor, archive, every=args.every, at=args.at,
                               keys=None if args.key is None else [args.key])
@@ -411,6 +405,20 @@ def _add_device_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--precision", choices=PRECISIONS, default="fp32",
                         help="bf16: bfloat16 autocast of the forward passes (for GPUs; on most "
                              "CPUs it is slower)")
+
+
+def _add_hip_mirror_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--hip-mirror", choices=["on", "off"],
+                        help="a DMMGAN of heading 'facing': average each hip trajectory with its "
+                             "mirror image's, or not (default: as the checkpoint says)")
+
+
+def _predictor(args: argparse.Namespace, **options: Any):
+    """The ``Predictor`` of ``args.checkpoint``, with its ``--hip-mirror`` where given."""
+    from dmmgan.predict import Predictor
+
+    hip_mirror = None if args.hip_mirror is None else args.hip_mirror == "on"
+    return Predictor.from_checkpoint(args.checkpoint, hip_mirror=hip_mirror, **options)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -484,9 +492,7 @@ def build_parser() -> argparse.ArgumentParser:
                           help="seeds the random draws of a stochastic method (DLow)")
     evaluate.add_argument("--no-realism", action="store_true",
                           help="skip the pose realism metrics (which need the training split)")
-    evaluate.add_argument("--hip-mirror", choices=["on", "off"],
-                          help="a DMMGAN of heading 'facing': average each hip trajectory with "
-                               "its mirror image's, or not (default: as the checkpoint says)")
+    _add_hip_mirror_option(evaluate)
     _add_device_options(evaluate)
     evaluate.set_defaults(run=_evaluate)
 
@@ -541,6 +547,7 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("--batch", type=int,
                         help="ONNX only: fix the batch size (1 for one person at a time: faster "
                              "in ONNX Runtime); default: any batch")
+    _add_hip_mirror_option(export)
     export.set_defaults(run=_export)
 
     visualize = commands.add_parser("visualize", help="draw a checkpoint's predictions for one window")
@@ -553,6 +560,7 @@ def build_parser() -> argparse.ArgumentParser:
                            help="with --key: the window's first frame in the source sequence (at its rate)")
     visualize.add_argument("--out", required=True,
                            help=".gif or .mp4 (animation; .mp4 needs ffmpeg) or .png (final poses)")
+    _add_hip_mirror_option(visualize)
     visualize.set_defaults(run=_visualize)
 
     predict = commands.add_parser(
@@ -569,6 +577,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="one window per sequence, predicting from this many seconds in")
     predict.add_argument("--key", help="only this sequence, e.g. 'S9/Walking 1'")
     predict.add_argument("--gif", help="also draw the first window to this .gif (or .mp4)")
+    _add_hip_mirror_option(predict)
     predict.set_defaults(run=_predict)
 
     plot = commands.add_parser("plot-metrics", computes=False, help="plot evaluation reports against each other")
