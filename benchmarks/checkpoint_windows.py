@@ -50,12 +50,14 @@ def training_reference(archive: MotionArchive, config: RunConfig, windows: Windo
     return realism_reference(make_windows(archive, windows.protocol, "train", config.split))
 
 
-def loaded_checkpoints(archive: MotionArchive, paths: list[str], split: str, *, realism: bool = True
+def loaded_checkpoints(archive: MotionArchive, paths: list[str], split: str, *, realism: bool = True,
+                       hip_mirror: bool | None = None
                        ) -> Iterator[tuple[str, WindowSet, np.ndarray | None, Predictor]]:
     """For each checkpoint of ``paths``: the path, the windows of ``split``
     (:func:`checkpoint_windows`), the realism reference of its training split
-    (:func:`training_reference`; None unless ``realism``) and its ``Predictor``."""
+    (:func:`training_reference`; None unless ``realism``) and its ``Predictor`` (with
+    ``hip_mirror`` where given: ``Predictor.from_checkpoint``)."""
     for path in paths:
         _, config, windows = checkpoint_windows(archive, path, split)
         reference = training_reference(archive, config, windows) if realism else None
-        yield path, windows, reference, Predictor.from_checkpoint(path)
+        yield path, windows, reference, Predictor.from_checkpoint(path, hip_mirror=hip_mirror)

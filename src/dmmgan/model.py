@@ -815,7 +815,7 @@ class DMMGAN(nn.Module):
         if self.pose_module.projection is not None:
             self.pose_module.projection.use_statistics(stats)
         if self.config.hip_mirror:
-            self.mirror = NormalisedMirror.build(dict(stats), self.config.mirror_order)
+            self.mirror = NormalisedMirror.build(stats, self.config.mirror_order)
 
     def forward(self, observed_pose: Tensor, observed_hip: Tensor) -> tuple[Tensor, Tensor]:
         """observed_pose ``(B, T_obs, P)``, observed_hip ``(B, T_obs, 3)`` ->

@@ -14,6 +14,7 @@ do not then depend on which way the person faces in the world (a sensor's yaw).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -91,7 +92,7 @@ class NormalisedMirror:
     hip_shift: torch.Tensor  # (3,)
 
     @classmethod
-    def build(cls, stats: dict[str, torch.Tensor], mirror_order: tuple[int, ...]) -> "NormalisedMirror":
+    def build(cls, stats: Mapping[str, torch.Tensor], mirror_order: tuple[int, ...]) -> "NormalisedMirror":
         """From the normalisation ``stats`` (``pose_mean``, ``pose_std``, ``hip_mean``,
         ``hip_std``) and the skeleton's ``mirror_order`` (:attr:`Skeleton.mirror_order`)."""
         pose_mean, pose_std = stats["pose_mean"], stats["pose_std"]
