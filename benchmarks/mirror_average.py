@@ -31,12 +31,12 @@ def main() -> None:
     torch.set_num_threads(1)
     archive = load_archive(args.data)
     for path, windows, reference, predictor in loaded_checkpoints(archive, args.checkpoints, args.split):
-        trained = getattr(predictor.model.config, "hip_mirror", False)
-        for hip_mirror in (trained, not trained):
-            predictor = Predictor.from_checkpoint(path, hip_mirror=hip_mirror)
+        flipped = not getattr(predictor.model.config, "hip_mirror", False)
+        for predictor in (predictor, Predictor.from_checkpoint(path, hip_mirror=flipped)):
             report = evaluate(predictor.predict_numpy, windows, progress=False,
                               realism_reference=reference)
-            print(json.dumps({"checkpoint": path, "split": args.split, "hip_mirror": hip_mirror,
+            print(json.dumps({"checkpoint": path, "split": args.split,
+                              "hip_mirror": predictor.model.config.hip_mirror,
                               **{k: round(report["metrics"][k], 4) for k in KEEP},
                               "useful_samples": [round(x, 3) for x in report["useful_samples"]]}),
                   flush=True)
