@@ -3,9 +3,11 @@
 The loss lines carry the elapsed training time; the step time is the median over the
 intervals between them, skipping those that hold a validation (``val/`` lines), so that it
 is the time of training steps alone. With ``--report``, the figures of a ``dmmgan evaluate
---json`` report are added.
+--json`` report are added, and with ``--hip-mirror-report`` those of the same checkpoint's
+report with ``--hip-mirror on``.
 
-    python benchmarks/train_speed.py runs/NAME [--report runs/NAME/test.json] [--device cuda]
+    python benchmarks/train_speed.py runs/NAME [--report runs/NAME/test.json]
+        [--hip-mirror-report runs/NAME/test-hip-mirror.json] [--device cuda]
 """
 
 from __future__ import annotations
@@ -45,6 +47,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("run", type=Path, help="a run folder (holds metrics.jsonl, config.toml)")
     parser.add_argument("--report", type=Path, help="a dmmgan evaluate --json report")
+    parser.add_argument("--hip-mirror-report", type=Path,
+                        help="the same run's report with --hip-mirror on (figures_hip_mirror)")
     parser.add_argument("--device", help="the device it ran on, for the record (cuda: its name)")
     args = parser.parse_args()
     result = speed(args.run)
@@ -54,10 +58,11 @@ def main() -> None:
             import torch
 
             result["gpu"] = torch.cuda.get_device_name(torch.device(args.device))
-    if args.report:
-        report = json.loads(args.report.read_text())
-        result["test_windows"] = report["num_windows"]
-        result["figures"] = {name: report["metrics"][name] for name in FIGURES if name in report["metrics"]}
+    for key, path in (("figures", args.report), ("figures_hip_mirror", args.hip_mirror_report)):
+        if path:
+            report = json.loads(path.read_text())
+            result["test_windows"] = report["num_windows"]
+            result[key] = {name: report["metrics"][name] for name in FIGURES if name in report["metrics"]}
     print(json.dumps(result, indent=2))
 
 
