@@ -28,7 +28,7 @@ from dmmgan.missing import MissingJointsWarning, fill_missing_joints
 from dmmgan.methods import build_model
 from dmmgan.protocols import Protocol
 from dmmgan.representation import Normalizer, facing_hips, model_frame, turned
-from dmmgan.resample import resample_history
+from dmmgan.resample import resample_history, smooth_history
 from dmmgan.skeleton import Skeleton
 
 
@@ -216,10 +216,18 @@ class Predictor:
         return local.float().cpu().numpy()  # float32 also under bfloat16 autocast
 
     def __call__(self, history: np.ndarray | torch.Tensor, num_samples: int | None = None,
-                 *, fps: float | None = None, num_threads: int | None = None) -> Prediction:
+                 *, fps: float | None = None, smoothing: float | None = None,
+                 num_threads: int | None = None) -> Prediction:
         """``history (T_obs, J, 3)`` or ``(B, T_obs, J, 3)``, global, metres, at ``protocol.fps``,
         or at ``fps`` frames a second when given: it is then resampled to the model's rate by
         linear interpolation, ending at its last frame (:func:`resample_history`).
+
+        ``smoothing``, seconds (off by default), filters a body tracker's jitter instead: each
+        model frame is the local quadratic fit of the frames within ``smoothing / 2`` of it
+        (:func:`~dmmgan.resample.smooth_history`; one-sided at the newest frame, and at the
+        oldest unless the history reaches ``smoothing / 2`` seconds further back). 0.4 at a 50 Hz
+        tracker with 2 cm of jitter took back about half of what the jitter cost (docs/RESULTS.md,
+        "Session 42"); on clean motion capture it changes little.
 
         ``num_samples`` keeps the first ``num_samples`` of the model's N futures (all by
         default). DMMGAN has no random input (its N priors are learned), and neither has the
@@ -241,19 +249,18 @@ class Predictor:
         if batch.ndim != 4 or batch.shape[2:] != (num_joints, 3) or len(batch) == 0:
             raise ValueError(f"history must have shape (T_obs, {num_joints}, 3) or "
                              f"(B, T_obs, {num_joints}, 3) with B >= 1, got {array.shape}")
-        if fps is not None and fps != self.protocol.fps:
+        names = ["history"] if single else [f"history item {index}" for index in range(len(batch))]
+        if smoothing is not None:
+            # Missing joints are filled at the input's rate first: a fit would spread them.
+            batch = smooth_history(self._filled(batch, names), self.protocol.fps if fps is None else fps,
+                                   self.protocol.fps, needed, width=smoothing)
+        elif fps is not None and fps != self.protocol.fps:
             batch = resample_history(batch, fps, self.protocol.fps, needed)
         if batch.shape[1] < needed:
             raise ValueError(f"history has {batch.shape[1]} frames; the model needs the last "
                              f"{needed} ({needed / self.protocol.fps:g} s at {self.protocol.fps:g} FPS); "
                              "a history at another rate needs fps=")
-        batch = batch[:, -needed:]
-        names = ["history"] if single else [f"history item {index}" for index in range(len(batch))]
-        if np.issubdtype(batch.dtype, np.floating) and np.isnan(batch).any():
-            batch = np.stack([fill_missing_joints(item, name) for item, name in zip(batch, names)])
-            warnings.warn("the history has missing (NaN) joints; they were filled from the "
-                          "neighbouring frames (see dmmgan.missing)", MissingJointsWarning,
-                          stacklevel=2)
+        batch = self._filled(batch[:, -needed:], names)
         # A DataError is a ValueError.
         batch = np.stack([validate_joints(name, item, self.skeleton) for item, name in zip(batch, names)])
         joints = self.predict_numpy(batch, num_threads=num_threads)[:, :num_samples]
@@ -267,6 +274,19 @@ class Predictor:
             joints, hip, pose = (torch.from_numpy(np.ascontiguousarray(array)).to(history.device, dtype)
                                  for array in (joints, hip, pose))
         return Prediction(joints=joints, hip=hip, pose=pose, times=times, fps=self.protocol.fps)
+
+
+    @staticmethod
+    def _filled(batch: np.ndarray, names: list[str]) -> np.ndarray:
+        """``batch (B, T, J, 3)`` with its missing (NaN) joints filled from the neighbouring
+        frames (:func:`~dmmgan.missing.fill_missing_joints`), with a warning; as it is when
+        none are missing."""
+        if not (np.issubdtype(batch.dtype, np.floating) and np.isnan(batch).any()):
+            return batch
+        warnings.warn("the history has missing (NaN) joints; they were filled from the "
+                      "neighbouring frames (see dmmgan.missing)", MissingJointsWarning,
+                      stacklevel=3)
+        return np.stack([fill_missing_joints(item, name) for item, name in zip(batch, names)])
 
 
 def checked_threads(num_threads: int | None) -> int | None:

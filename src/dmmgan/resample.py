@@ -1,4 +1,5 @@
-"""Resampling motion in time, by linear interpolation between neighbouring frames.
+"""Resampling motion in time, by linear interpolation between neighbouring frames, or by a
+local polynomial fit that also filters a tracker's jitter (:func:`local_fit`).
 
 One rule for every place that changes a motion's rate: a history handed to the predictor at
 another rate (:func:`resample_history`, which ends at the history's last frame), an archive
@@ -37,6 +38,73 @@ def resample_history(history: np.ndarray, fps: float, target_fps: float, frames:
     after = np.minimum(before + 1, history.shape[1] - 1)
     weight = np.clip(position - before, 0.0, 1.0)[None, :, None, None]
     return (1 - weight) * history[:, before] + weight * history[:, after]
+
+
+# The polynomial degree of the smoothing's local fit: a quadratic keeps a body's acceleration
+# over the window, where a line fitted over 0.4 s cost clean motion capture 0.004 m of ADE
+# (docs/RESULTS.md, "Session 42").
+SMOOTHING_DEGREE = 2
+
+
+def local_fit(times: np.ndarray, frames: np.ndarray, at: np.ndarray, *, width: float,
+              degree: int = SMOOTHING_DEGREE) -> np.ndarray:
+    """``frames (T, ...)`` at ``times (T,)`` seconds -> ``(len(at), ...)``: the value at each
+    time of ``at`` of the least-squares polynomial of ``degree`` in time fitted to the frames
+    within ``width / 2`` seconds of it (a Savitzky-Golay filter for any timestamps).
+
+    A window with fewer than ``degree + 1`` frames takes the ``degree + 1`` nearest instead
+    (all of them, and a lower degree, when there are fewer in all), so sparse or dropped
+    frames never leave a time without a value. Near the end of the frames the window is
+    one-sided: the newest frame is smoothed without waiting for later ones. It is a linear map
+    of the frames whose weights sum to 1 for each output, and motion that is a polynomial of at
+    most ``degree`` in time comes back unchanged, so it only takes off what moves faster (of
+    Gaussian jitter at 50 Hz, ``width = 0.4`` and ``degree = 2`` leave 0.33 of its standard
+    deviation in the middle of the frames and 0.76 at the newest one).
+
+    >>> times = np.arange(11) / 50.0
+    >>> walk = 1.2 * times[:, None]  # 1.2 m/s
+    >>> bool(np.allclose(local_fit(times, walk, times[[0, 5, 10]], width=0.2), walk[[0, 5, 10]]))
+    True
+    """
+    if not (isinstance(width, (int, float)) and math.isfinite(width) and width > 0):
+        raise ValueError(f"the smoothing width must be a positive number of seconds, got {width!r}")
+    if isinstance(degree, bool) or not isinstance(degree, int) or degree < 0:
+        raise ValueError(f"the smoothing degree must be a non-negative integer, got {degree!r}")
+    times = np.asarray(times, dtype=np.float64)
+    if len(times) == 0:
+        raise ValueError("a local fit needs at least one frame")
+    at = np.asarray(at, dtype=np.float64)
+    weights = np.zeros((len(at), len(times)))
+    for row, centre in enumerate(at):
+        distance = np.abs(times - centre)
+        inside = np.flatnonzero(distance <= width / 2 + 1e-9)
+        if len(inside) <= degree:
+            inside = np.sort(np.argsort(distance, kind="stable")[:degree + 1])
+        # Row 0 of the pseudo-inverse of the window's Vandermonde matrix in (t - centre): the
+        # fitted polynomial's value at the centre, as weights on the window's frames.
+        vandermonde = np.vander(times[inside] - centre, min(degree, len(inside) - 1) + 1,
+                                increasing=True)
+        weights[row, inside] = np.linalg.pinv(vandermonde)[0]
+    return np.tensordot(weights, np.asarray(frames, dtype=np.float64), axes=1)
+
+
+def smooth_history(history: np.ndarray, fps: float, target_fps: float, frames: int, *,
+                   width: float, degree: int = SMOOTHING_DEGREE) -> np.ndarray:
+    """:func:`resample_history` by :func:`local_fit` instead of linear interpolation: the last
+    ``frames`` frames at ``target_fps`` of ``history (B, T, J, 3)`` at ``fps``, the last one at
+    the history's last frame, each the local fit of ``degree`` over ``width`` seconds ->
+    ``(B, frames, J, 3)``. A history shorter than ``(frames - 1) / target_fps`` seconds is a
+    ``ValueError``."""
+    if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a positive number of frames a second, got {fps!r}")
+    duration = (history.shape[1] - 1) / fps
+    needed = (frames - 1) / target_fps
+    if duration + 1e-9 < needed:
+        raise ValueError(f"history covers {duration:g} s at {fps:g} FPS; the model needs "
+                         f"{needed:g} s ({frames} frames at {target_fps:g} FPS)")
+    times = np.arange(history.shape[1]) / fps
+    at = duration - needed + np.arange(frames) / target_fps
+    return np.moveaxis(local_fit(times, np.moveaxis(history, 1, 0), at, width=width, degree=degree), 0, 1)
 
 
 def resample_sequence(joints: np.ndarray, fps: float, target_fps: float) -> np.ndarray:

@@ -33,6 +33,10 @@ one resampler per person.
   the buffered history is dropped, the grid restarts at that frame and the next prediction
   comes once ``T_obs`` new grid frames are in. Interpolating across a longer gap would invent
   motion the tracker never saw.
+- **Smoothing** (``smoothing=`` seconds, off by default): each grid frame of a prediction's
+  history is instead the local quadratic fit of the received frames within ``smoothing / 2``
+  of its time (:func:`dmmgan.resample.local_fit`), which filters a tracker's jitter; the
+  newest grid frame's window is one-sided. The received frames those windows reach are kept.
 - **Refused frames** raise ``ValueError`` and leave the stream as it was, so a caller may catch
   the error and go on: a wrong shape, a timestamp that does not increase, inf values,
   millimetres, more than half of the joints NaN (an all-NaN frame: the tracker lost the body),
@@ -52,6 +56,7 @@ import numpy as np
 from dmmgan.data import validate_joints
 from dmmgan.missing import MissingJointsWarning, fill_missing_joints
 from dmmgan.predict import Prediction, Predictor, checked_threads
+from dmmgan.resample import SMOOTHING_DEGREE, local_fit
 from dmmgan.skeleton import Skeleton
 
 # Grid times within this many seconds of a frame's timestamp count as reached by it.
@@ -166,11 +171,14 @@ class FrameResampler:
     """
 
     def __init__(self, *, skeleton: Skeleton, fps: float, observed_frames: int,
-                 max_gap_seconds: float) -> None:
+                 max_gap_seconds: float, smoothing: float | None = None) -> None:
         self.skeleton = skeleton
         self.period = 1.0 / fps
         self.max_gap_seconds = max_gap_seconds
+        self.smoothing = check_smoothing(smoothing)
         self._history: deque[np.ndarray] = deque(maxlen=observed_frames)
+        # With smoothing, the received frames the grid frames' windows reach: (seconds, frame).
+        self._received: deque[tuple[float, np.ndarray]] = deque()
         self._last: tuple[float, np.ndarray] | None = None  # the last received frame (J, 3)
         self._start = 0.0  # time of grid frame 0
         self._next = 0  # index of the next grid frame to complete
@@ -187,11 +195,19 @@ class FrameResampler:
 
     @property
     def history(self) -> np.ndarray:
-        """The buffered grid frames ``(T, J, 3)``, oldest first, ``T <= observed_frames``."""
-        return np.stack(self._history)
+        """The buffered grid frames ``(T, J, 3)``, oldest first, ``T <= observed_frames``:
+        linear interpolation between received frames, or with ``smoothing`` the local fit
+        (:func:`~dmmgan.resample.local_fit`) of the received frames within ``smoothing / 2``
+        seconds of each grid time, taken when the history is read."""
+        if self.smoothing is None:
+            return np.stack(self._history)
+        times, frames = zip(*self._received)
+        grid = self._start + (self._next - len(self._history) + np.arange(len(self._history))) * self.period
+        return local_fit(np.array(times), np.stack(frames), grid, width=self.smoothing).astype(np.float32)
 
     def reset(self) -> None:
         self._history.clear()
+        self._received.clear()
         self._last = None
 
     def checked(self, frame: np.ndarray, seconds: float, name: str) -> tuple[np.ndarray, bool]:
@@ -216,9 +232,11 @@ class FrameResampler:
         ``observed_frames`` of them buffered (a prediction is due)."""
         if self._starts_stretch(seconds):
             self._history.clear()
+            self._received.clear()
             self._history.append(frame)
             self._start, self._next = seconds, 1
             self._last = (seconds, frame)
+            self._keep_received(seconds, frame)
             return False
         previous_time, previous = self._last
         completed = False
@@ -228,7 +246,19 @@ class FrameResampler:
             self._next += 1
             completed = True
         self._last = (seconds, frame)
+        self._keep_received(seconds, frame)
         return completed and len(self._history) == self._history.maxlen
+
+    def _keep_received(self, seconds: float, frame: np.ndarray) -> None:
+        """With smoothing, keep the received frame, and drop those that the oldest buffered
+        grid frame's window no longer reaches (keeping enough for one fit)."""
+        if self.smoothing is None:
+            return
+        self._received.append((seconds, frame))
+        oldest = self._start + (self._next - len(self._history)) * self.period
+        while (len(self._received) > SMOOTHING_DEGREE + 1
+               and self._received[0][0] < oldest - self.smoothing / 2 - _TIME_TOLERANCE):
+            self._received.popleft()
 
     def _starts_stretch(self, seconds: float) -> bool:
         """Whether a frame at ``seconds`` starts the stream or follows a gap that resets it."""
@@ -245,6 +275,16 @@ class FrameResampler:
                              "and no earlier frame to fill them from (it starts the stream, or "
                              "follows a gap that resets it)")
         return fill_missing_joints(np.stack([self._last[1], frame]), name)[1]
+
+
+def check_smoothing(smoothing: float | None) -> float | None:
+    """``smoothing`` (seconds) as a float, or ``None``; a ``ValueError`` unless it is positive."""
+    if smoothing is None:
+        return None
+    if not (isinstance(smoothing, numbers.Real) and not isinstance(smoothing, bool)
+            and math.isfinite(smoothing) and smoothing > 0):
+        raise ValueError(f"smoothing must be a positive number of seconds or None, got {smoothing!r}")
+    return float(smoothing)
 
 
 def check_max_gap(max_gap_seconds: float) -> float:
@@ -268,7 +308,8 @@ class StreamingPredictor:
     """
 
     def __init__(self, predictor: Predictor, *, max_gap_seconds: float = 0.5,
-                 timestamp_unit: str = "s", num_threads: int | None = None) -> None:
+                 timestamp_unit: str = "s", num_threads: int | None = None,
+                 smoothing: float | None = None) -> None:
         self.predictor = predictor
         # The CPU threads of each prediction; None: the predictor's (one, for one history).
         self.num_threads = checked_threads(num_threads)
@@ -277,7 +318,8 @@ class StreamingPredictor:
         protocol = predictor.protocol
         self._frames = FrameResampler(skeleton=predictor.skeleton, fps=protocol.fps,
                                       observed_frames=protocol.observed_frames,
-                                      max_gap_seconds=self.max_gap_seconds)
+                                      max_gap_seconds=self.max_gap_seconds,
+                                      smoothing=smoothing)
         self.period = self._frames.period
         self._warned = False
 

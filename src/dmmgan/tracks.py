@@ -27,7 +27,7 @@ import numpy as np
 
 from dmmgan.missing import MissingJointsWarning
 from dmmgan.predict import Prediction, Predictor, checked_threads
-from dmmgan.streaming import FrameResampler, StreamClock, check_max_gap, frame_name
+from dmmgan.streaming import FrameResampler, StreamClock, check_max_gap, check_smoothing, frame_name
 
 
 class TrackLimitWarning(UserWarning):
@@ -45,8 +45,11 @@ class MultiPersonPredictor:
 
     def __init__(self, predictor: Predictor, *, max_gap_seconds: float = 0.5,
                  forget_after_seconds: float = 2.0, max_tracks: int = 32,
-                 timestamp_unit: str = "s", num_threads: int | None = None) -> None:
+                 timestamp_unit: str = "s", num_threads: int | None = None,
+                 smoothing: float | None = None) -> None:
         self.predictor = predictor
+        # Seconds of each track's local fit (StreamingPredictor's smoothing), or None.
+        self.smoothing = check_smoothing(smoothing)
         # The CPU threads of each batched call; None: the predictor's policy.
         self.num_threads = checked_threads(num_threads)
         self.max_gap_seconds = check_max_gap(max_gap_seconds)
@@ -157,4 +160,4 @@ class MultiPersonPredictor:
         protocol = self.predictor.protocol
         return FrameResampler(skeleton=self.predictor.skeleton, fps=protocol.fps,
                               observed_frames=protocol.observed_frames,
-                              max_gap_seconds=self.max_gap_seconds)
+                              max_gap_seconds=self.max_gap_seconds, smoothing=self.smoothing)
