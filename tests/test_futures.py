@@ -9,7 +9,7 @@ import pytest
 from PIL import Image
 
 from dmmgan.cli import main
-from dmmgan.data import DataError, MotionArchive
+from dmmgan.data import DataError, MotionArchive, load_archive
 from dmmgan.futures import ground_truth, predict_archive, save_futures, window_ends
 from dmmgan.protocols import get_protocol
 from dmmgan.windows import make_windows
@@ -79,6 +79,24 @@ def test_a_30hz_recording_is_resampled_to_the_models_rate(tiny_predictor, small_
     np.testing.assert_allclose(futures.observed[0], walk[80:101:5], atol=2e-3)
 
 
+def test_smoothed_futures_are_the_predictors_of_the_recordings_frames(tiny_predictor, small_archive):
+    walk = small_archive.sequences["S9/Walking 1"]
+    noisy = walk + np.random.default_rng(0).normal(0, 0.02, walk.shape).astype(np.float32)
+    archive = MotionArchive(sequences={"S9/Walking 1": noisy}, fps=50.0,
+                            skeleton=small_archive.skeleton, source="jittery")
+    futures = predict_archive(tiny_predictor, archive, every=1.0, smoothing=0.4)
+    # The first window ends at 0.4 s, with no frame before 0 s; the others reach 0.2 s further back.
+    assert futures.times.tolist() == pytest.approx([0.4, 1.4, 2.4, 3.4, 4.4, 5.4])
+    for index, end in [(0, 20), (3, 170)]:
+        expected = tiny_predictor(noisy[max(end - 30, 0):end + 1], fps=50, smoothing=0.4)
+        np.testing.assert_allclose(futures.predicted[index], expected.joints, atol=1e-4)  # float32 in between
+    plain = predict_archive(tiny_predictor, archive, every=1.0)
+    np.testing.assert_allclose(plain.observed[3], noisy[150:171:5], atol=1e-6)
+    assert np.abs(futures.observed - plain.observed).max() > 0.005
+    with pytest.raises(ValueError, match="smoothing must be a positive number"):
+        predict_archive(tiny_predictor, archive, every=1.0, smoothing=float("nan"))
+
+
 def test_no_window_is_a_clear_error(tiny_predictor, small_archive):
     with pytest.raises(DataError, match=r"no window at 9 s .* the sequences last 'S9/Walking 1' 5.98 s"):
         predict_archive(tiny_predictor, small_archive, at=9.0)
@@ -112,6 +130,18 @@ def test_dmmgan_predict_writes_the_futures_and_draws_a_window(tiny_checkpoint, t
     assert [path.name for path in out.parent.iterdir()] == ["futures.npz"]  # no partial file
     with Image.open(gif) as image:
         assert image.n_frames == 25
+
+
+def test_dmmgan_predict_smooths_with_smoothing(tiny_checkpoint, tiny_predictor, archive_path,
+                                              tmp_path):
+    out = tmp_path / "smoothed.npz"
+    main(["predict", archive_path, "--checkpoint", str(tiny_checkpoint), "--out", str(out),
+          "--every", "1", "--key", "S9/Walking 1", "--smoothing", "0.4"])
+    expected = predict_archive(tiny_predictor, load_archive(archive_path), every=1.0,
+                               keys=["S9/Walking 1"], smoothing=0.4)
+    with np.load(out) as saved:
+        np.testing.assert_allclose(saved["observed"], expected.observed, atol=1e-6)
+        np.testing.assert_allclose(saved["predicted"], expected.predicted, atol=1e-6)
 
 
 def test_dmmgan_predict_at_the_end_draws_without_ground_truth(tiny_checkpoint, archive_path,

@@ -75,7 +75,7 @@ def test_the_predictor_smooths_a_jittery_history(tiny_predictor, motion) -> None
     truth = tiny_predictor(clean, fps=50).joints
     assert (np.abs(smoothed.joints - truth).mean()
             < np.abs(tiny_predictor(noisy, fps=50).joints - truth).mean())
-    with pytest.raises(ValueError, match="smoothing width"):
+    with pytest.raises(ValueError, match="smoothing must be a positive number"):
         tiny_predictor(noisy, fps=50, smoothing=-1.0)
 
 

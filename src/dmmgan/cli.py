@@ -363,7 +363,8 @@ def _predict(args: argparse.Namespace) -> None:
     predictor = _predictor(args)
     archive = load_archive(args.input)
     futures = predict_archive(predictor, archive, every=args.every, at=args.at,
-                              keys=None if args.key is None else [args.key])
+                              keys=None if args.key is None else [args.key],
+                              smoothing=args.smoothing)
     path = save_futures(futures, args.out)
     protocol = futures.protocol
     print(f"wrote {path}: {len(futures)} windows of {len(set(futures.keys))} sequences "
@@ -577,6 +578,10 @@ def build_parser() -> argparse.ArgumentParser:
                       help="one window per sequence, predicting from this many seconds in")
     predict.add_argument("--key", help="only this sequence, e.g. 'S9/Walking 1'")
     predict.add_argument("--gif", help="also draw the first window to this .gif (or .mp4)")
+    predict.add_argument("--smoothing", type=float,
+                         help="seconds: take each history as a local quadratic fit of the "
+                              "recording's frames within half this of each model frame, which "
+                              "filters a body tracker's jitter (0.4 at 50 Hz; off by default)")
     _add_hip_mirror_option(predict)
     predict.set_defaults(run=_predict)
 

@@ -25,6 +25,7 @@ import numpy as np
 
 from dmmgan.data import DataError, MotionArchive, save_npz
 from dmmgan.predict import Predictor, resample_history
+from dmmgan.resample import check_smoothing, smooth_history
 from dmmgan.protocols import Protocol
 
 # Times are matched to source frames to within this many frames (rounding of ``t * fps``).
@@ -81,9 +82,13 @@ def window_ends(num_frames: int, fps: float, protocol: Protocol, *, every: float
 
 def predict_archive(predictor: Predictor, archive: MotionArchive, *, every: float | None = None,
                     at: float | None = None, keys: list[str] | None = None,
-                    batch_size: int = 256) -> Futures:
+                    batch_size: int = 256, smoothing: float | None = None) -> Futures:
     """The futures of every window (see :func:`window_ends`) of the sequences ``keys`` (all by
-    default) of ``archive``. A ``DataError`` when no sequence has a window."""
+    default) of ``archive``. A ``DataError`` when no sequence has a window. ``smoothing``
+    (seconds): each history is the local fit of its source frames instead
+    (:func:`dmmgan.resample.smooth_history`, as ``Predictor(..., smoothing=)``), reaching
+    ``smoothing / 2`` seconds before its first model frame where the sequence has them; the
+    futures' ``observed`` are those smoothed histories."""
     if archive.skeleton.num_joints != predictor.skeleton.num_joints:
         raise DataError(f"{archive.source!r} has {archive.skeleton.num_joints} joints per frame "
                         f"(skeleton {archive.skeleton.name!r}); the model predicts "
@@ -94,6 +99,7 @@ def predict_archive(predictor: Predictor, archive: MotionArchive, *, every: floa
             raise DataError(f"no sequence {key!r} in {archive.source!r}; it has "
                             f"{', '.join(list(archive.sequences)[:10])}"
                             + (", ..." if len(archive.sequences) > 10 else ""))
+    smoothing = check_smoothing(smoothing)
     protocol, fps = predictor.protocol, archive.fps
     # Source frames behind the last one that a history of T_obs model frames spans.
     behind = math.ceil((protocol.observed_frames - 1) / protocol.fps * fps - _FRAME_TOLERANCE)
@@ -101,10 +107,17 @@ def predict_archive(predictor: Predictor, archive: MotionArchive, *, every: floa
     for key in keys:
         sequence = archive.sequences[key]
         found = window_ends(len(sequence), fps, protocol, every=every, at=at)
-        if len(found):
+        if len(found) and smoothing is not None:
+            before = behind + math.ceil(smoothing / 2 * fps - _FRAME_TOLERANCE)
+            observed.append(np.stack([
+                smooth_history(sequence[None, max(end - before, 0):end + 1], fps, protocol.fps,
+                               protocol.observed_frames, width=smoothing)[0]
+                for end in found]).astype(np.float32))
+        elif len(found):
             frames = found[:, None] + np.arange(-behind, 1)  # (W, behind + 1)
             observed.append(resample_history(sequence[frames], fps, protocol.fps,
                                              protocol.observed_frames).astype(np.float32))
+        if len(found):
             window_keys += [key] * len(found)
             ends.append(found)
     if not window_keys:

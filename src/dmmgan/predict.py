@@ -28,7 +28,7 @@ from dmmgan.missing import MissingJointsWarning, fill_missing_joints
 from dmmgan.methods import build_model
 from dmmgan.protocols import Protocol
 from dmmgan.representation import Normalizer, facing_hips, model_frame, turned
-from dmmgan.resample import resample_history, smooth_history
+from dmmgan.resample import check_smoothing, resample_history, smooth_history
 from dmmgan.skeleton import Skeleton
 
 
@@ -250,7 +250,7 @@ class Predictor:
             raise ValueError(f"history must have shape (T_obs, {num_joints}, 3) or "
                              f"(B, T_obs, {num_joints}, 3) with B >= 1, got {array.shape}")
         names = ["history"] if single else [f"history item {index}" for index in range(len(batch))]
-        if smoothing is not None:
+        if check_smoothing(smoothing) is not None:
             # Missing joints are filled at the input's rate first: a fit would spread them.
             batch = smooth_history(self._filled(batch, names), self.protocol.fps if fps is None else fps,
                                    self.protocol.fps, needed, width=smoothing)

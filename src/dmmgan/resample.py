@@ -18,6 +18,7 @@ get dropped, but dmmgan's windows count frames at one rate.
 from __future__ import annotations
 
 import math
+import numbers
 
 import numpy as np
 
@@ -44,6 +45,16 @@ def resample_history(history: np.ndarray, fps: float, target_fps: float, frames:
 # over the window, where a line fitted over 0.4 s cost clean motion capture 0.004 m of ADE
 # (docs/RESULTS.md, "Session 42").
 SMOOTHING_DEGREE = 2
+
+
+def check_smoothing(smoothing: float | None) -> float | None:
+    """``smoothing`` (seconds) as a float, or ``None``; a ``ValueError`` unless it is positive."""
+    if smoothing is None:
+        return None
+    if not (isinstance(smoothing, numbers.Real) and not isinstance(smoothing, bool)
+            and math.isfinite(smoothing) and smoothing > 0):
+        raise ValueError(f"smoothing must be a positive number of seconds or None, got {smoothing!r}")
+    return float(smoothing)
 
 
 def local_fit(times: np.ndarray, frames: np.ndarray, at: np.ndarray, *, width: float,

@@ -56,7 +56,7 @@ import numpy as np
 from dmmgan.data import validate_joints
 from dmmgan.missing import MissingJointsWarning, fill_missing_joints
 from dmmgan.predict import Prediction, Predictor, checked_threads
-from dmmgan.resample import SMOOTHING_DEGREE, local_fit
+from dmmgan.resample import SMOOTHING_DEGREE, check_smoothing, local_fit
 from dmmgan.skeleton import Skeleton
 
 # Grid times within this many seconds of a frame's timestamp count as reached by it.
@@ -275,16 +275,6 @@ class FrameResampler:
                              "and no earlier frame to fill them from (it starts the stream, or "
                              "follows a gap that resets it)")
         return fill_missing_joints(np.stack([self._last[1], frame]), name)[1]
-
-
-def check_smoothing(smoothing: float | None) -> float | None:
-    """``smoothing`` (seconds) as a float, or ``None``; a ``ValueError`` unless it is positive."""
-    if smoothing is None:
-        return None
-    if not (isinstance(smoothing, numbers.Real) and not isinstance(smoothing, bool)
-            and math.isfinite(smoothing) and smoothing > 0):
-        raise ValueError(f"smoothing must be a positive number of seconds or None, got {smoothing!r}")
-    return float(smoothing)
 
 
 def check_max_gap(max_gap_seconds: float) -> float:

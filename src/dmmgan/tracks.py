@@ -27,7 +27,8 @@ import numpy as np
 
 from dmmgan.missing import MissingJointsWarning
 from dmmgan.predict import Prediction, Predictor, checked_threads
-from dmmgan.streaming import FrameResampler, StreamClock, check_max_gap, check_smoothing, frame_name
+from dmmgan.resample import check_smoothing
+from dmmgan.streaming import FrameResampler, StreamClock, check_max_gap, frame_name
 
 
 class TrackLimitWarning(UserWarning):
