@@ -25,8 +25,8 @@ import numpy as np
 
 from dmmgan.data import DataError, MotionArchive, save_npz
 from dmmgan.predict import Predictor, resample_history
-from dmmgan.resample import check_smoothing, smooth_history
 from dmmgan.protocols import Protocol
+from dmmgan.resample import check_smoothing, smooth_history
 
 # Times are matched to source frames to within this many frames (rounding of ``t * fps``).
 _FRAME_TOLERANCE = 1e-6

@@ -275,7 +275,6 @@ class Predictor:
                                  for array in (joints, hip, pose))
         return Prediction(joints=joints, hip=hip, pose=pose, times=times, fps=self.protocol.fps)
 
-
     @staticmethod
     def _filled(batch: np.ndarray, names: list[str]) -> np.ndarray:
         """``batch (B, T, J, 3)`` with its missing (NaN) joints filled from the neighbouring

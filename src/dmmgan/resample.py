@@ -27,18 +27,25 @@ def resample_history(history: np.ndarray, fps: float, target_fps: float, frames:
     """The last ``frames`` frames at ``target_fps`` of ``history (B, T, J, 3)`` at ``fps``, by
     linear interpolation in time, the last one at the history's last frame -> ``(B, frames, J, 3)``.
     A history shorter than ``(frames - 1) / target_fps`` seconds is a ``ValueError``."""
-    if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps must be a positive number of frames a second, got {fps!r}")
-    duration = (history.shape[1] - 1) / fps
-    needed = (frames - 1) / target_fps
-    if duration + 1e-9 < needed:
-        raise ValueError(f"history covers {duration:g} s at {fps:g} FPS; the model needs "
-                         f"{needed:g} s ({frames} frames at {target_fps:g} FPS)")
-    position = (duration - needed + np.arange(frames) / target_fps) * fps  # in input frames
+    position = _history_grid(history.shape[1], fps, target_fps, frames) * fps  # in input frames
     before = np.clip(np.floor(position + 1e-9).astype(int), 0, history.shape[1] - 1)
     after = np.minimum(before + 1, history.shape[1] - 1)
     weight = np.clip(position - before, 0.0, 1.0)[None, :, None, None]
     return (1 - weight) * history[:, before] + weight * history[:, after]
+
+
+def _history_grid(count: int, fps: float, target_fps: float, frames: int) -> np.ndarray:
+    """The times (seconds from the first of ``count`` frames at ``fps``) of the last ``frames``
+    frames at ``target_fps``, the last one at the last frame; a ``ValueError`` when the
+    ``count`` frames cover less than ``(frames - 1) / target_fps`` seconds."""
+    if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a positive number of frames a second, got {fps!r}")
+    duration = (count - 1) / fps
+    needed = (frames - 1) / target_fps
+    if duration + 1e-9 < needed:
+        raise ValueError(f"history covers {duration:g} s at {fps:g} FPS; the model needs "
+                         f"{needed:g} s ({frames} frames at {target_fps:g} FPS)")
+    return duration - needed + np.arange(frames) / target_fps
 
 
 # The polynomial degree of the smoothing's local fit: a quadratic keeps a body's acceleration
@@ -77,7 +84,8 @@ def local_fit(times: np.ndarray, frames: np.ndarray, at: np.ndarray, *, width: f
     >>> bool(np.allclose(local_fit(times, walk, times[[0, 5, 10]], width=0.2), walk[[0, 5, 10]]))
     True
     """
-    if not (isinstance(width, (int, float)) and math.isfinite(width) and width > 0):
+    if not (isinstance(width, numbers.Real) and not isinstance(width, bool)
+            and math.isfinite(width) and width > 0):
         raise ValueError(f"the smoothing width must be a positive number of seconds, got {width!r}")
     if isinstance(degree, bool) or not isinstance(degree, int) or degree < 0:
         raise ValueError(f"the smoothing degree must be a non-negative integer, got {degree!r}")
@@ -106,16 +114,10 @@ def smooth_history(history: np.ndarray, fps: float, target_fps: float, frames: i
     the history's last frame, each the local fit of ``degree`` over ``width`` seconds ->
     ``(B, frames, J, 3)``. A history shorter than ``(frames - 1) / target_fps`` seconds is a
     ``ValueError``."""
-    if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps must be a positive number of frames a second, got {fps!r}")
-    duration = (history.shape[1] - 1) / fps
-    needed = (frames - 1) / target_fps
-    if duration + 1e-9 < needed:
-        raise ValueError(f"history covers {duration:g} s at {fps:g} FPS; the model needs "
-                         f"{needed:g} s ({frames} frames at {target_fps:g} FPS)")
+    at = _history_grid(history.shape[1], fps, target_fps, frames)
     times = np.arange(history.shape[1]) / fps
-    at = duration - needed + np.arange(frames) / target_fps
-    return np.moveaxis(local_fit(times, np.moveaxis(history, 1, 0), at, width=width, degree=degree), 0, 1)
+    fitted = local_fit(times, np.moveaxis(history, 1, 0), at, width=width, degree=degree)
+    return np.moveaxis(fitted, 0, 1)
 
 
 def resample_sequence(joints: np.ndarray, fps: float, target_fps: float) -> np.ndarray:
