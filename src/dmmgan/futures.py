@@ -109,10 +109,15 @@ def predict_archive(predictor: Predictor, archive: MotionArchive, *, every: floa
         found = window_ends(len(sequence), fps, protocol, every=every, at=at)
         if len(found) and smoothing is not None:
             before = behind + math.ceil(smoothing / 2 * fps - _FRAME_TOLERANCE)
-            observed.append(np.stack([
-                smooth_history(sequence[None, max(end - before, 0):end + 1], fps, protocol.fps,
-                               protocol.observed_frames, width=smoothing)[0]
-                for end in found]).astype(np.float32))
+            # The first windows (ascending ends) start nearer the sequence's start than the
+            # fit reaches, and take the frames there are, one by one; the rest share one fit.
+            early, full = found[found < before], found[found >= before]
+            pieces = [sequence[None, :end + 1] for end in early]
+            if len(full):
+                pieces.append(sequence[full[:, None] + np.arange(-before, 1)])
+            observed.append(np.concatenate([
+                smooth_history(piece, fps, protocol.fps, protocol.observed_frames, width=smoothing)
+                for piece in pieces]).astype(np.float32))
         elif len(found):
             frames = found[:, None] + np.arange(-behind, 1)  # (W, behind + 1)
             observed.append(resample_history(sequence[frames], fps, protocol.fps,
