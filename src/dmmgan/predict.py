@@ -282,10 +282,11 @@ class Predictor:
         none are missing."""
         if not (np.issubdtype(batch.dtype, np.floating) and np.isnan(batch).any()):
             return batch
+        filled = np.stack([fill_missing_joints(item, name) for item, name in zip(batch, names)])
         warnings.warn("the history has missing (NaN) joints; they were filled from the "
                       "neighbouring frames (see dmmgan.missing)", MissingJointsWarning,
                       stacklevel=3)
-        return np.stack([fill_missing_joints(item, name) for item, name in zip(batch, names)])
+        return filled
 
 
 def checked_threads(num_threads: int | None) -> int | None:
