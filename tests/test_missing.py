@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -53,7 +55,11 @@ def test_the_predictor_fills_a_few_missing_joints_with_a_warning(tiny_predictor,
     np.testing.assert_allclose(prediction.joints[0], tiny_predictor(filled).joints, atol=1e-5)
     np.testing.assert_allclose(prediction.joints[1], tiny_predictor(history).joints, atol=1e-5)
     everywhere = np.where(np.arange(17)[None, :, None] == 3, np.nan, history)
-    with pytest.raises(ValueError, match="history: joint 3 is NaN"):
-        tiny_predictor(everywhere)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", MissingJointsWarning)  # no "were filled" before the error
+        with pytest.raises(ValueError, match="history: joint 3 is NaN"):
+            tiny_predictor(everywhere)
+        with pytest.raises(ValueError, match="history: joint 3 is NaN"):
+            tiny_predictor(np.repeat(everywhere, 5, axis=0), fps=50, smoothing=0.4)
     with pytest.raises(ValueError, match="history item 1: frame 0 has 17 of 17 joints NaN"):
         tiny_predictor(np.stack([history, np.where(np.arange(5)[:, None, None] == 0, np.nan, history)]))
