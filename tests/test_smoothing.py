@@ -77,6 +77,13 @@ def test_the_predictor_smooths_a_jittery_history(tiny_predictor, motion) -> None
             < np.abs(tiny_predictor(noisy, fps=50).joints - truth).mean())
     with pytest.raises(ValueError, match="smoothing must be a positive number"):
         tiny_predictor(noisy, fps=50, smoothing=-1.0)
+    # Bad frames are named as they are given, not as the fit would have spread them.
+    spiked = noisy.copy()
+    spiked[30, 4, 1] = np.inf
+    with pytest.raises(ValueError, match="history has 1 NaN or inf values"):
+        tiny_predictor(spiked, fps=50, smoothing=0.4)
+    with pytest.raises(ValueError, match="millimetres"):
+        tiny_predictor(noisy * 1000, fps=50, smoothing=0.4)
 
 
 def test_a_50hz_stream_smooths_like_the_predictor(tiny_predictor, motion) -> None:

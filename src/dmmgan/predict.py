@@ -251,8 +251,11 @@ class Predictor:
                              f"(B, T_obs, {num_joints}, 3) with B >= 1, got {array.shape}")
         names = ["history"] if single else [f"history item {index}" for index in range(len(batch))]
         if check_smoothing(smoothing) is not None:
-            # Missing joints are filled at the input's rate first: a fit would spread them.
-            batch = smooth_history(self._filled(batch, names), self.protocol.fps if fps is None else fps,
+            # Missing joints are filled, and the frames checked, at the input's rate first: a
+            # fit would spread a NaN or an inf over its window.
+            batch = np.stack([validate_joints(name, item, self.skeleton)
+                              for item, name in zip(self._filled(batch, names), names)])
+            batch = smooth_history(batch, self.protocol.fps if fps is None else fps,
                                    self.protocol.fps, needed, width=smoothing)
         elif fps is not None and fps != self.protocol.fps:
             batch = resample_history(batch, fps, self.protocol.fps, needed)
