@@ -58,10 +58,15 @@ def check_smoothing(smoothing: float | None) -> float | None:
     """``smoothing`` (seconds) as a float, or ``None``; a ``ValueError`` unless it is positive."""
     if smoothing is None:
         return None
-    if not (isinstance(smoothing, numbers.Real) and not isinstance(smoothing, bool)
-            and math.isfinite(smoothing) and smoothing > 0):
+    if not _positive_seconds(smoothing):
         raise ValueError(f"smoothing must be a positive number of seconds or None, got {smoothing!r}")
     return float(smoothing)
+
+
+def _positive_seconds(value: object) -> bool:
+    """Whether ``value`` is a finite positive real number (not a bool)."""
+    return (isinstance(value, numbers.Real) and not isinstance(value, bool)
+            and math.isfinite(value) and value > 0)
 
 
 def local_fit(times: np.ndarray, frames: np.ndarray, at: np.ndarray, *, width: float,
@@ -84,8 +89,7 @@ def local_fit(times: np.ndarray, frames: np.ndarray, at: np.ndarray, *, width: f
     >>> bool(np.allclose(local_fit(times, walk, times[[0, 5, 10]], width=0.2), walk[[0, 5, 10]]))
     True
     """
-    if not (isinstance(width, numbers.Real) and not isinstance(width, bool)
-            and math.isfinite(width) and width > 0):
+    if not _positive_seconds(width):
         raise ValueError(f"the smoothing width must be a positive number of seconds, got {width!r}")
     if isinstance(degree, bool) or not isinstance(degree, int) or degree < 0:
         raise ValueError(f"the smoothing degree must be a non-negative integer, got {degree!r}")

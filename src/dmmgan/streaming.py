@@ -202,7 +202,7 @@ class FrameResampler:
         if self.smoothing is None:
             return np.stack(self._history)
         times, frames = zip(*self._received)
-        grid = self._start + (self._next - len(self._history) + np.arange(len(self._history))) * self.period
+        grid = self._oldest_grid_time() + np.arange(len(self._history)) * self.period
         return local_fit(np.array(times), np.stack(frames), grid, width=self.smoothing).astype(np.float32)
 
     def reset(self) -> None:
@@ -255,10 +255,13 @@ class FrameResampler:
         if self.smoothing is None:
             return
         self._received.append((seconds, frame))
-        oldest = self._start + (self._next - len(self._history)) * self.period
-        while (len(self._received) > SMOOTHING_DEGREE + 1
-               and self._received[0][0] < oldest - self.smoothing / 2 - _TIME_TOLERANCE):
+        reach = self._oldest_grid_time() - self.smoothing / 2 - _TIME_TOLERANCE
+        while len(self._received) > SMOOTHING_DEGREE + 1 and self._received[0][0] < reach:
             self._received.popleft()
+
+    def _oldest_grid_time(self) -> float:
+        """Time (seconds) of the oldest buffered grid frame."""
+        return self._start + (self._next - len(self._history)) * self.period
 
     def _starts_stretch(self, seconds: float) -> bool:
         """Whether a frame at ``seconds`` starts the stream or follows a gap that resets it."""
