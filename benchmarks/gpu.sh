@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The headline DMMGAN row of docs/RESULTS.md (CONFIG, by default
-# benchmarks/configs/h36m-dmmgan-v39a-2proc.toml for the 5,500 steps its CPU run reached in its
-# 55 minutes; another CONFIG takes its own step budget) trained on one GPU,
+# benchmarks/configs/h36m-dmmgan-v47e-2proc.toml for the 9,900 steps its CPU run reached in its
+# 55 minutes in session 45; another CONFIG takes its own step budget) trained on one GPU,
 # then evaluated on the test split, as it is and with --hip-mirror on; prints the step time,
 # windows a second and the test figures as JSON (benchmarks/train_speed.py).
 # NOT YET RUN ON A GPU: written and checked on a CPU-only machine (its CPU twin,
@@ -14,9 +14,9 @@ data=${1:?usage: $0 path/to/h36m_17j_50hz.npz [runs-folder]}
 runs=${2:-runs}
 device=${DEVICE:-cuda}
 precision=${PRECISION:-fp32}
-row=benchmarks/configs/h36m-dmmgan-v39a-2proc.toml
+row=benchmarks/configs/h36m-dmmgan-v47e-2proc.toml
 config=${CONFIG:-$row}
-[ "$config" = "$row" ] && STEPS=${STEPS:-5500}  # the steps of the row's 55 CPU minutes
+[ "$config" = "$row" ] && STEPS=${STEPS:-9900}  # the steps of the row's 55 CPU minutes
 python=${PYTHON:-.venv/bin/python}
 out="$runs/gpu-$(basename "$config" .toml)-$device-$precision"
 mkdir -p "$runs"

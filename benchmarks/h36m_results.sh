@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces docs/RESULTS.md: trains its rows two at a time (one thread each, as measured) or
 # one at a time on both cores (`--nproc 2`), then evaluates every row once on the test split.
-# The rows of sessions 17, 16, 15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 3 and 4 come first, in that order; the rows of sessions 1 and 2
+# The rows of sessions 45, 31, 29, 27, 25, 17, 16, 15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 3 and 4 come first, in that order; the rows of sessions 1 and 2
 # were measured with the code of commit abd005c, whose defaults differ (check it out to
 # reproduce them exactly).
 #   benchmarks/h36m_results.sh path/to/h36m_17j_50hz.npz [runs-folder]
@@ -46,8 +46,13 @@ row_reports() {  # session out [val-fraction]: validation realism and groups; te
 }
 
 mkdir -p "$runs/results"
+# Session 45 (issue 9): v47a's recipe (batch 32, the similarity loss at half weight, no
+# dropout, hip_mirror) with the floor prior at 200, every training frame, 55 minutes (v47e,
+# the row; session 45 trained it as runs/h36m-dmmgan-v47e-2proc-run3).
+train_both dmmgan h36m-dmmgan-v47e-2proc h36m-dmmgan-v47e-2proc
+row_reports s45 h36m-dmmgan-v47e-2proc 0.1
 # Session 31 (issue 9): v35a's recipe on every frame of the training subjects, nothing held
-# out for validation, for 55 minutes (v39a, the row).
+# out for validation, for 55 minutes (v39a, the row of sessions 31 to 44).
 train_both dmmgan h36m-dmmgan-v39a-2proc h36m-dmmgan-v39a-2proc
 row_reports s31 h36m-dmmgan-v39a-2proc 0.1
 # Session 29 (issue 9): v33a's recipe with the generators' learning rate at 2e-3, for 55

@@ -48,7 +48,9 @@ class ConfigError(ValueError):
 class TrainConfig:
     """The training loop's knobs. Defaults are those of session 5's DMMGAN, except for the
     budget (steps, minutes) and threads, which ``benchmarks/configs/*.toml`` set per run; the
-    session-31 row (``h36m-dmmgan-v39a-2proc.toml``) also sets ``learning_rate``,
+    session-45 row (``h36m-dmmgan-v47e-2proc.toml``) also sets ``batch_size``,
+    ``similarity_weight``, ``[model] dropout`` and ``hip_mirror``, and the session-31 row
+    (``h36m-dmmgan-v39a-2proc.toml``) before it ``learning_rate``,
     ``ema_decay``, ``critic_samples``, ``penalty_samples``, ``similarity_samples``,
     ``similarity_epsilon``, ``floor_weight``, ``multimodal_match``, ``multimodal_weight``,
     ``multimodal_futures``, ``pose_prior_weight``, ``pose_prior_isolation``,
