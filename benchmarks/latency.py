@@ -2,13 +2,15 @@
 
     python benchmarks/latency.py [--checkpoint runs/demo/best.pt] [--baseline ../main/src]
                                  [--baseline-checkpoint runs/OTHER/best.pt]
+                                 [--baseline-hip-mirror on|off]
                                  [--repeats 200] [--rounds 5] [--no-busy] [--no-throughput]
 
 Every figure is measured in a worker process started for the code under test (this checkout's
 ``src``), and, with ``--baseline``, in a second worker for other code (another checkout's
 ``src``, e.g. the ``main`` branch). The workers take turns, ``--rounds`` times for each figure,
 so both see the same load on a shared machine (``--baseline-checkpoint`` gives the second
-worker another checkpoint, to time two models side by side); a figure is the median over all its calls,
+worker another checkpoint, to time two models side by side; ``--baseline-hip-mirror`` turns its
+predictor's ``hip_mirror`` on or off, to time what averaging the hip with its mirror costs); a figure is the median over all its calls,
 and ``ratio`` is baseline / current (above 1: the current code is faster). The workers run
 without ``OMP_NUM_THREADS``, so "default" means torch's own thread count.
 
@@ -62,7 +64,8 @@ BATCHES = (64, 256, 1024)
 class Worker:
     """What one worker times. Its calls use only what every version of dmmgan has."""
 
-    def __init__(self, checkpoint: str | None, protocol_name: str) -> None:
+    def __init__(self, checkpoint: str | None, protocol_name: str,
+                 hip_mirror: str | None = None) -> None:
         import torch
 
         from dmmgan.export import export
@@ -71,7 +74,9 @@ class Worker:
 
         self.torch = torch
         self.default_threads = torch.get_num_threads()
-        self.predictor = (Predictor.from_checkpoint(checkpoint) if checkpoint
+        # hip_mirror is passed only when asked for: older code has no such argument.
+        options = {} if hip_mirror is None else {"hip_mirror": hip_mirror == "on"}
+        self.predictor = (Predictor.from_checkpoint(checkpoint, **options) if checkpoint
                           else untrained_predictor(protocol_name))
         protocol = self.predictor.protocol
         # A realistic motion at the model's rate (the values do not change the timings).
@@ -230,14 +235,18 @@ def streaming_call(predictor, motion: np.ndarray) -> Callable[[], object]:
 # --- the parent: starts the workers, takes turns, summarises -----------------------------
 
 class WorkerProcess:
-    def __init__(self, source: Path, args: argparse.Namespace, checkpoint: str | None) -> None:
+    def __init__(self, source: Path, args: argparse.Namespace, checkpoint: str | None,
+                 hip_mirror: str | None = None) -> None:
         env = {name: value for name, value in os.environ.items()
                if name not in ("OMP_NUM_THREADS", "MKL_NUM_THREADS")}
         env["PYTHONPATH"] = str(source)
         command = [sys.executable, __file__, "--worker", "--protocol", args.protocol]
         if checkpoint:
             command += ["--checkpoint", checkpoint]
+        if hip_mirror:
+            command += ["--hip-mirror", hip_mirror]
         self.source, self.checkpoint = str(source), checkpoint
+        self.hip_mirror = hip_mirror or "the checkpoint's"
         self.process = subprocess.Popen(command, env=env, stdin=subprocess.PIPE,
                                         stdout=subprocess.PIPE, text=True)
         self.description = self._reply()
@@ -309,6 +318,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--baseline-checkpoint",
                         help="another checkpoint to time beside --checkpoint (with --baseline's code, "
                              "else this checkout's)")
+    parser.add_argument("--baseline-hip-mirror", choices=("on", "off"),
+                        help="the second worker's hip_mirror (a checkpoint whose model has it)")
     parser.add_argument("--repeats", type=int, default=200, help="timed calls per latency")
     parser.add_argument("--rounds", type=int, default=5, help="turns the workers take per figure")
     parser.add_argument("--seconds", type=float, default=4.0,
@@ -316,15 +327,19 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--no-busy", action="store_true", help="skip the busy-core latencies")
     parser.add_argument("--no-throughput", action="store_true", help="skip the batched throughputs")
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--hip-mirror", choices=("on", "off"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker:
-        Worker(args.checkpoint, args.protocol).serve()
+        Worker(args.checkpoint, args.protocol, args.hip_mirror).serve()
         return
+    if args.baseline_hip_mirror and not (args.baseline_checkpoint or args.checkpoint):
+        parser.error("--baseline-hip-mirror needs --checkpoint or --baseline-checkpoint")
 
     workers = {"current": WorkerProcess(SOURCE, args, args.checkpoint)}
-    if args.baseline or args.baseline_checkpoint:
+    if args.baseline or args.baseline_checkpoint or args.baseline_hip_mirror:
         workers["baseline"] = WorkerProcess((args.baseline or SOURCE).resolve(), args,
-                                            args.baseline_checkpoint or args.checkpoint)
+                                            args.baseline_checkpoint or args.checkpoint,
+                                            args.baseline_hip_mirror)
     try:
         description = workers["current"].description
         budget_ms = 1000.0 / description["fps"]
@@ -366,6 +381,7 @@ def main(argv: list[str] | None = None) -> None:
                     "load_average_after": [round(value, 2) for value in os.getloadavg()]},
         "code": {label: worker.source for label, worker in workers.items()},
         "checkpoints": {label: worker.checkpoint for label, worker in workers.items()},
+        "hip_mirror": {label: worker.hip_mirror for label, worker in workers.items()},
         "repeats": args.repeats, "rounds": args.rounds,
         "note": ("medians over all calls of the interleaved rounds; ratio = baseline / current "
                  "latency, or current / baseline throughput (above 1: current is faster); "
