@@ -2,8 +2,8 @@
 # The headline DMMGAN row of docs/RESULTS.md (CONFIG, by default
 # benchmarks/configs/h36m-dmmgan-v47e-2proc.toml for the 9,900 steps its CPU run reached in its
 # 55 minutes in session 45; another CONFIG takes its own step budget) trained on one GPU,
-# then evaluated on the test split, as it is and with --hip-mirror on; prints the step time,
-# windows a second and the test figures as JSON (benchmarks/train_speed.py).
+# then evaluated on the test split, as it is and (where its model lacks it) with --hip-mirror on;
+# prints the step time, windows a second and the test figures as JSON (benchmarks/train_speed.py).
 # NOT YET RUN ON A GPU: written and checked on a CPU-only machine (its CPU twin,
 # DEVICE=cpu STEPS=6 benchmarks/gpu.sh synthetic, runs it end to end).
 #   benchmarks/gpu.sh path/to/h36m_17j_50hz.npz [runs-folder]
@@ -30,9 +30,14 @@ options=(--protocol dmmgan --config "$config")
 "$python" -m dmmgan evaluate --checkpoint "$out/best.pt" --data "$data" --device "$device" \
     --precision "$precision" --json "$out/test.json" > "$out-evaluate.log" 2>&1
 # Once more with each hip trajectory averaged with its mirror image's (prediction only; chosen
-# on S8 held out in session 41, docs/MODEL.md): the figures beside the model's own.
-"$python" -m dmmgan evaluate --checkpoint "$out/best.pt" --data "$data" --device "$device" \
-    --precision "$precision" --hip-mirror on --json "$out/test-hip-mirror.json" \
-    > "$out-evaluate-hip-mirror.log" 2>&1
-"$python" benchmarks/train_speed.py "$out" --report "$out/test.json" \
-    --hip-mirror-report "$out/test-hip-mirror.json" --device "$device"
+# on S8 held out in session 41, docs/MODEL.md): the figures beside the model's own. A config
+# whose model has it already (the row, v47e) needs no second evaluation.
+mirror=()
+if ! grep -q '^hip_mirror = true' "$config"; then
+    "$python" -m dmmgan evaluate --checkpoint "$out/best.pt" --data "$data" --device "$device" \
+        --precision "$precision" --hip-mirror on --json "$out/test-hip-mirror.json" \
+        > "$out-evaluate-hip-mirror.log" 2>&1
+    mirror=(--hip-mirror-report "$out/test-hip-mirror.json")
+fi
+"$python" benchmarks/train_speed.py "$out" --report "$out/test.json" "${mirror[@]}" \
+    --device "$device"
